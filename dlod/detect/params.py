@@ -1,0 +1,103 @@
+"""Typed, validated parameters of the two detectors."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import ConfigDict, Field, model_validator
+from pydantic.dataclasses import dataclass
+
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+MAXDEV_MAX_FIGURE_12 = 4.5
+"""Our choice of ``maxdev_max`` for the Figure 12 sets (the paper does not give one).
+
+For k + 1 = 81 Gaussian residuals the largest exceeds 4.5 sigma in about 0.06 % of windows, so
+noise alone almost never invalidates a window, while one spike of more than about 5 sigma above
+the noise does.
+"""
+
+
+@dataclass(frozen=True, config=_STRICT)
+class SlopeChangeParams:
+    """Parameters of :class:`~dlod.detect.SlopeChangeDetector` (paper section 4.4).
+
+    Units follow the feature f: a level in f's unit (N·m for a moment), a slope in f's unit per
+    sample (the paper writes Δm_min in N·m, per sample period Δt = 10 ms).
+
+    :param k: each mean straight line (MSL) is fitted to k + 1 samples.
+    :param eps_search: half width of the extremum search; detection comes k + eps_search
+        samples after the change.
+    :param sigma_max: largest RMS deviation of the samples from their MSL in a valid window.
+    :param maxdev_max: largest deviation of one sample from the MSL, as a multiple of that RMS.
+    :param dm_ratio_min: smallest relative slope change |Δm| / max(|m_before|, dm_min).
+    :param dm_min: smallest absolute slope change |Δm|; slopes smaller than this count as 0.
+    :param jump_min: smallest level jump between the two MSLs; None means
+        3 * maxdev_max * sigma_max (see :attr:`jump_threshold`).
+    """
+
+    k: Annotated[int, Field(ge=2)]
+    eps_search: Annotated[int, Field(ge=1)]
+    sigma_max: Annotated[float, Field(gt=0)]
+    maxdev_max: Annotated[float, Field(ge=1)]
+    dm_ratio_min: Annotated[float, Field(ge=0)]
+    dm_min: Annotated[float, Field(gt=0)]
+    jump_min: Annotated[float | None, Field(gt=0)] = None
+
+    @property
+    def jump_threshold(self) -> float:
+        """The jump threshold in use.
+
+        Over a continuous signal two valid windows can still show a step at their junction:
+        at most the largest deviation each may have (maxdev_max * sigma_max) plus the slope
+        change there. A gentle kink just inside one window comes closest; with maxdev_max = 4.5
+        the worst case is 9.1 sigma_max for k = 20 and 5.1 sigma_max for k = 80. The default,
+        three times the largest deviation a valid window may have, keeps clear of both.
+        """
+        if self.jump_min is not None:
+            return self.jump_min
+        return 3.0 * self.maxdev_max * self.sigma_max
+
+    @classmethod
+    def ruler(cls, **overrides: float | None) -> SlopeChangeParams:
+        """Figure 12, spring-steel ruler, on |M| in N·m sampled every 10 ms."""
+        return cls(**{**_FIGURE_12, "dm_min": 1e-5, **overrides})
+
+    @classmethod
+    def hose(cls, **overrides: float | None) -> SlopeChangeParams:
+        """Figure 12, pneumatic hose, on |M| in N·m sampled every 10 ms."""
+        return cls(**{**_FIGURE_12, "dm_min": 2e-5, **overrides})
+
+
+_FIGURE_12: dict[str, Any] = {
+    "k": 80,
+    "eps_search": 15,
+    "sigma_max": 4e-5,
+    "maxdev_max": MAXDEV_MAX_FIGURE_12,
+    "dm_ratio_min": 0.5,
+}
+
+SLOPE_PRESETS = {"ruler": SlopeChangeParams.ruler, "hose": SlopeChangeParams.hose}
+
+
+@dataclass(frozen=True, config=_STRICT)
+class OscillationParams:
+    """Parameters of :class:`~dlod.detect.OscillationDetector` (paper section 4.4).
+
+    :param t_min: smallest distance in samples between consecutive extrema (T_min).
+    :param a_min: smallest difference in f's unit between consecutive extrema (A_min).
+    :param n_min: consecutive extrema that make an oscillation; three are the fewest that
+        define one (two define only a swing).
+    :param t_max: largest distance in samples between consecutive extrema, or None.
+    """
+
+    t_min: Annotated[int, Field(ge=1)]
+    a_min: Annotated[float, Field(gt=0)]
+    n_min: Annotated[int, Field(ge=3)]
+    t_max: Annotated[int | None, Field(ge=1)] = None
+
+    @model_validator(mode="after")
+    def _t_max_not_below_t_min(self) -> OscillationParams:
+        if self.t_max is not None and self.t_max < self.t_min:
+            raise ValueError(f"t_max ({self.t_max}) is below t_min ({self.t_min})")
+        return self

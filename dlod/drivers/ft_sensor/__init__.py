@@ -1,0 +1,1 @@
+"""Force/torque sensor over CAN: frame codec and the python-can driver."""

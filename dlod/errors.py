@@ -1,0 +1,74 @@
+"""The one error tree of dlod.
+
+Every error dlod raises on purpose derives from :class:`DlodError`; some also derive from the
+built-in exception a caller would naturally catch (``ValueError``)::
+
+    DlodError
+     +-- InputError                  (also ValueError): bad input, reported with its location
+     |    +-- NonFiniteSampleError   a NaN or inf reached a detector or filter (.index, .value)
+     |    +-- SignalFileError        a signal file cannot be read as samples (.path, .line)
+     |    +-- ConfigError            a config or parameter file is invalid (.path, .key)
+     |    +-- ContactExpressionError a contact-set expression does not parse (.text, .column)
+
+Later parts (drivers, control, tasks) add their branches here.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+
+class DlodError(Exception):
+    """Base of every error dlod raises on purpose."""
+
+
+class InputError(DlodError, ValueError):
+    """Input that dlod refuses, with a message that says where it is."""
+
+
+class NonFiniteSampleError(InputError):
+    """A NaN or infinite sample was offered to a detector or filter; its state is unchanged."""
+
+    def __init__(self, value: float, index: int) -> None:
+        self.value = value
+        self.index = index
+        super().__init__(f"sample {index} is {value!r}: detectors take finite samples only")
+
+    @staticmethod
+    def check(value: float, index: int) -> None:
+        """Raise unless ``value`` is finite."""
+        if not math.isfinite(value):
+            raise NonFiniteSampleError(value, index)
+
+
+class SignalFileError(InputError):
+    """A signal file cannot be read as a column of finite samples."""
+
+    def __init__(self, path: Path | str, message: str, line: int | None = None) -> None:
+        self.path = Path(path)
+        self.line = line
+        where = f"{self.path}:{line}" if line is not None else str(self.path)
+        super().__init__(f"{where}: {message}")
+
+
+class ConfigError(InputError):
+    """A config or parameter file is invalid; ``key`` is the dotted path of the bad entry."""
+
+    def __init__(self, path: Path | str | None, message: str, key: str | None = None) -> None:
+        self.path = Path(path) if path is not None else None
+        self.key = key
+        where = str(self.path) if self.path is not None else "parameters"
+        if key:
+            where += f": {key}"
+        super().__init__(f"{where}: {message}")
+
+
+class ContactExpressionError(InputError):
+    """A contact-set expression such as ``E/E1 & (E/E2 | E/E3)`` does not parse."""
+
+    def __init__(self, text: str, column: int, message: str) -> None:
+        self.text = text
+        self.column = column
+        pointer = " " * column + "^"
+        super().__init__(f"{message} at column {column + 1}:\n  {text}\n  {pointer}")

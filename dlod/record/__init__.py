@@ -1,0 +1,1 @@
+"""Recording of every stream to MCAP in a child process, and replay."""

@@ -1,0 +1,1 @@
+"""The daemon: systemd notify/watchdog, control socket, signals, journald logs."""

@@ -1,0 +1,1 @@
+"""Skills: sensori-motor primitives, state recognition, task model and runner."""

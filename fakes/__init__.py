@@ -1,0 +1,1 @@
+"""Fake devices behind a physical simulation; production code never imports this."""

@@ -1,0 +1,1 @@
+"""MuJoCo plant: gripper, DLO and obstacles, with ground-truth contact states."""

@@ -1,0 +1,1 @@
+"""Scenarios: one per transition of the contact graph, and the groove task."""
