@@ -24,6 +24,11 @@ Estimates, from the pivot and the last three extrema e1, e2, e3 (all after the p
   after the first (the first may start from rest and take a quarter period only).
 - amplitude (b): e1's distance from the centre, signed like the first swing.
 
+Limits: an oscillation that starts from rest in the direction the signal was already moving
+(a step up, a pause, then ringing that starts upwards) has no extremum at its start; its pivot is
+its first extremum and change_index comes a quarter period late. With n_min = 3 and a release
+that also jumps, the centre and damping come from the first three extrema after the jump.
+
 Cost: O(1) per sample; a chain keeps only its pivot and its last three extrema.
 """
 

@@ -33,18 +33,19 @@ The paper states this for rising slopes (m > 0, Δm > 0) and leaves the other si
 4. **Jumps.** Two MSLs that share sample i0 cannot both be straight across a jump. For the
    jump at the start of window i the MSL of samples i-2k-1..i-k-1 (the window just before,
    not sharing a sample) is extrapolated one sample to i-k and compared with the MSL of i-k..i:
-   ``jump_i = b_i - (b_{i-k-1} + (k+1) m_{i-k-1})``. A jump at i0 is reported at i0 + k + ε
-   when |jump| has its extremum at ii within ±ε, |jump_ii| >= jump_min and both of these
-   windows are valid. For a continuous kink both MSLs pass through the kink sample and the jump
-   is zero.
+   ``jump_i = b_i - (b_{i-k-1} + (k+1) m_{i-k-1})``. Between two samples a step and a kink
+   cannot be told apart: a kink at i-k-1 gives jump_i = Δm'_i (= m_i - m_{i-k-1}), one at i-k
+   gives 0, one in between a value between the two. Only the part of the step outside the
+   interval [0, Δm'_i] is a jump: ``unexplained_i``. A jump at i0 is reported at i0 + k + ε when
+   |unexplained| has its extremum at ii within ±ε, |unexplained_ii| >= jump_min and both of
+   these windows are valid.
 5. **One change per k samples.** A candidate whose change lies less than k samples after the
    last reported one is dropped: its window before would contain that change and cannot be a
-   straight line. This also keeps a kink from being reported a second time as a "jump" of Δm
-   at the next sample.
+   straight line.
 6. **Noise-free signals.** A perfect line has σ = 0, so the MaxDev test allows a rounding
    margin of 1e-9 times the magnitude of the samples.
 
-Signature: a = sign(jump) (0 below jump_min), b = sign(slope before), c = sign(slope after)
+Signature: a = sign(unexplained jump) (0 below jump_min), b = sign(slope before), c = sign(slope after)
 (0 below Δm_min), d = sign(Δm) (0 below Δm_min).
 
 Cost: O(1) per sample from two running sums (Σy and Σjy over the window; recomputed exactly
@@ -57,6 +58,7 @@ The first candidate can be checked after 2k + 2ε + 1 samples (the warm-up).
 from __future__ import annotations
 
 import math
+import sys
 from collections import deque
 
 import numpy as np
@@ -135,7 +137,8 @@ class SlopeChangeDetector:
         jump = 0.0
         if i > 2 * k:
             g = (i - k - 1) % self._lines_len
-            jump = b - (self._intercepts[g] + (k + 1) * self._slopes[g])
+            m_left = self._slopes[g]
+            jump = _unexplained(b - (self._intercepts[g] + (k + 1) * m_left), m - m_left)
         self._push_peak(self._dm_peaks, self._abs_dm, i, abs(dm))
         self._push_peak(self._jump_peaks, self._abs_jump, i, abs(jump))
         ii = i - self._eps
@@ -201,8 +204,9 @@ class SlopeChangeDetector:
     def _event(self, i: int, change: int, before: float, after: float) -> SlopeChangeEvent:
         k, p = self._k, self.params
         g = (change - 1) % self._lines_len
+        m_left = self._slopes[g]
         jump = self._intercepts[(change + k) % self._lines_len] - (
-            self._intercepts[g] + (k + 1) * self._slopes[g]
+            self._intercepts[g] + (k + 1) * m_left
         )
         dm = after - before
         self._last_change = change
@@ -210,7 +214,7 @@ class SlopeChangeDetector:
             index=i,
             change_index=change,
             signature=(
-                _sign(jump, p.jump_threshold),
+                _sign(_unexplained(jump, after - m_left), p.jump_threshold),
                 _sign(before, p.dm_min),
                 _sign(after, p.dm_min),
                 _sign(dm, p.dm_min),
@@ -235,9 +239,18 @@ class SlopeChangeDetector:
         slope = float(self._x_centered @ y) / self._sxx
         deviation = np.abs(y - (y.mean() + slope * self._x_centered))
         sigma = math.sqrt(float(np.mean(deviation * deviation)))
-        margin = ROUNDING_MARGIN * (abs(self._offset) + float(np.max(np.abs(y))))
+        magnitude = abs(self._offset) + float(np.max(np.abs(y)))
+        margin = max(ROUNDING_MARGIN * magnitude, sys.float_info.min)  # subnormals: all rounding
         p = self.params
         return sigma <= p.sigma_max and float(deviation.max()) <= p.maxdev_max * sigma + margin
+
+
+def _unexplained(jump: float, slope_change: float) -> float:
+    """The part of a step between two samples that no kink between them explains."""
+    low, high = (slope_change, 0.0) if slope_change < 0 else (0.0, slope_change)
+    if jump < low:
+        return jump - low
+    return jump - high if jump > high else 0.0
 
 
 def _sign(value: float, zero_below: float) -> int:

@@ -1,0 +1,141 @@
+"""The oscillation detector: damped ringing after a release, Table 1's P model, noise, garbage."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dlod.detect import (
+    OscillationDetector,
+    OscillationEvent,
+    OscillationParams,
+    SlopeChangeDetector,
+    SlopeChangeParams,
+)
+from dlod.errors import NonFiniteSampleError
+from fakes.signals import damped_release, damped_sine, piecewise_linear, with_noise
+
+PARAMS = OscillationParams(t_min=8, a_min=1e-3, n_min=3)
+NOISE = 2e-5  # half the paper's sigma_max, N·m
+N, CHANGE = 700, 350
+
+
+def run(detector: OscillationDetector, signal: np.ndarray) -> list[OscillationEvent]:
+    return [e for x in signal.tolist() if (e := detector.update(x)) is not None]
+
+
+RELEASE = damped_release(N, CHANGE, 0.3, 0.295, damping=0.02, period=40, slope_before=1e-4)
+SINE = damped_sine(N, CHANGE, 0.3, amplitude=3e-3, damping=0.02, period=40)
+
+
+@pytest.mark.parametrize("sigma", [0.0, NOISE])
+def test_release_from_a_pressing_contact(sigma):
+    # V/F -> V/E -> N (Figure 10): the moment rises, the end slips off, the DLO rings down.
+    (event,) = run(OscillationDetector(PARAMS), with_noise(RELEASE, sigma, 1))
+    assert event.signature == (-1, -1, 1)  # settles lower, first swing down, decaying
+    assert 0 <= event.change_index - CHANGE <= 3
+    assert event.level_before == pytest.approx(0.3, abs=1e-3)
+    assert event.level_after == pytest.approx(0.295, abs=2e-4)
+    assert event.period == pytest.approx(40, abs=2)
+    assert event.damping == pytest.approx(0.02, rel=0.1)
+    assert event.extrema == PARAMS.n_min
+
+
+@pytest.mark.parametrize("sigma", [0.0, NOISE])
+def test_table_1_model_from_rest(sigma):
+    (event,) = run(OscillationDetector(PARAMS), with_noise(SINE, sigma, 2))
+    assert event.signature == (0, 1, 1)  # same centre, first swing up, decaying
+    assert abs(event.change_index - CHANGE) <= 1
+    assert event.level_after == pytest.approx(0.3, abs=1e-4)
+    assert event.damping == pytest.approx(0.02, rel=0.1)
+    assert event.amplitude > 0
+
+
+def test_report_comes_at_the_n_min_th_extremum():
+    slow_decay = damped_sine(N, CHANGE, 0.3, amplitude=3e-3, damping=0.005, period=40)
+    events = {
+        n: run(OscillationDetector(OscillationParams(8, 1e-3, n)), slow_decay) for n in (3, 4, 5)
+    }
+    assert [len(e) for e in events.values()] == [1, 1, 1]
+    indices = [e[0].index for e in events.values()]
+    assert indices[0] < indices[1] < indices[2]
+    assert [e[0].extrema for e in events.values()] == [3, 4, 5]
+
+
+def test_growing_oscillation_has_negative_damping():
+    growing = damped_sine(N, CHANGE, 0.3, amplitude=2e-3, damping=-0.005, period=40)
+    (event, *_) = run(OscillationDetector(PARAMS), growing)
+    assert event.signature[2] == -1
+    assert event.damping == pytest.approx(-0.005, rel=0.1)
+
+
+def test_swings_faster_than_t_min_are_not_an_oscillation():
+    fast = damped_sine(N, CHANGE, 0.3, amplitude=3e-3, damping=0.02, period=12)
+    assert run(OscillationDetector(PARAMS), fast) == []
+    assert len(run(OscillationDetector(OscillationParams(4, 1e-3, 3)), fast)) == 1
+
+
+def test_swings_smaller_than_a_min_are_not_an_oscillation():
+    small = damped_sine(N, CHANGE, 0.3, amplitude=4e-4, damping=0.0, period=40)
+    assert run(OscillationDetector(PARAMS), small) == []
+
+
+def test_swings_slower_than_t_max_are_not_an_oscillation():
+    slow = damped_sine(2000, CHANGE, 0.3, amplitude=3e-3, damping=0.0, period=200)
+    assert len(run(OscillationDetector(PARAMS), slow)) == 1
+    assert run(OscillationDetector(OscillationParams(8, 1e-3, 3, t_max=60)), slow) == []
+
+
+def test_each_release_is_reported_once():
+    # press, slip off, press again, slip off again
+    twice = np.concatenate([RELEASE, RELEASE])
+    events = run(OscillationDetector(PARAMS), twice)
+    assert [e.change_index for e in events] == pytest.approx([CHANGE, N + CHANGE], abs=3)
+
+
+def test_slope_changes_are_not_oscillations():
+    signal = piecewise_linear(N, CHANGE, 2e-4, -2e-4, level=0.3)
+    assert run(OscillationDetector(PARAMS), with_noise(signal, NOISE, 3)) == []
+
+
+def test_the_slope_detector_does_not_fire_on_ringing():
+    detector = SlopeChangeDetector(SlopeChangeParams.hose())
+    events = [e for x in with_noise(SINE, NOISE, 4).tolist() if (e := detector.update(x))]
+    assert events == []
+
+
+def test_no_event_on_constant_slope_with_noise():
+    signal = with_noise(piecewise_linear(100_000, 0, 1e-4, 1e-4, level=0.3), NOISE, 5)
+    assert run(OscillationDetector(PARAMS), signal) == []
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_non_finite_sample_raises_and_leaves_the_detector_unchanged(bad):
+    reference = run(OscillationDetector(PARAMS), RELEASE)
+    detector = OscillationDetector(PARAMS)
+    events = []
+    for j, x in enumerate(RELEASE.tolist()):
+        if j in (0, CHANGE + 5):
+            with pytest.raises(NonFiniteSampleError):
+                detector.update(bad)
+        if (event := detector.update(x)) is not None:
+            events.append(event)
+    assert events == reference
+
+
+def test_reset_forgets_everything():
+    detector = OscillationDetector(PARAMS)
+    run(detector, SINE[: CHANGE + 30])
+    detector.reset()
+    assert run(detector, SINE) == run(OscillationDetector(PARAMS), SINE)
+
+
+def test_parameters_are_validated():
+    with pytest.raises(ValueError, match="n_min"):
+        OscillationParams(t_min=8, a_min=1e-3, n_min=2)
+    with pytest.raises(ValueError, match="t_max"):
+        OscillationParams(t_min=8, a_min=1e-3, n_min=3, t_max=4)
+    with pytest.raises(ValueError, match="a_min"):
+        OscillationParams(t_min=8, a_min=math.nan, n_min=3)

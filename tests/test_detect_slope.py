@@ -1,0 +1,266 @@
+"""The slope-change detector: the paper's Figure 8, every curve class, noise, garbage."""
+
+from __future__ import annotations
+
+import math
+import tracemalloc
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from dlod.detect import SlopeChangeDetector, SlopeChangeEvent, SlopeChangeParams
+from dlod.errors import NonFiniteSampleError
+from fakes.signals import kinks, piecewise_linear, with_noise
+
+HOSE = SlopeChangeParams.hose()
+NOISE = HOSE.sigma_max / 2  # half the paper's sigma_max: 2e-5 N·m
+SEEDS = range(5)
+
+
+def run(detector: SlopeChangeDetector, signal: np.ndarray) -> list[SlopeChangeEvent]:
+    return [e for x in signal.tolist() if (e := detector.update(x)) is not None]
+
+
+def figure_8_params(k: int = 20, eps: int = 5) -> SlopeChangeParams:
+    return SlopeChangeParams(k, eps, sigma_max=1e-3, maxdev_max=4, dm_ratio_min=0.5, dm_min=0.1)
+
+
+class TestFigure8:
+    """Slopes 1 then 4, kink at i0, MSLs of k + 1 = 21 samples."""
+
+    K, EPS, I0 = 20, 5, 100
+
+    @pytest.fixture
+    def trace(self) -> tuple[list[float | None], list[SlopeChangeEvent]]:
+        detector = SlopeChangeDetector(figure_8_params(self.K, self.EPS))
+        signal = piecewise_linear(self.I0 + 4 * self.K, self.I0, 1.0, 4.0)
+        ratios, events = [], []
+        for x in signal.tolist():
+            event = detector.update(x)
+            ratios.append(detector.dm_ratio)
+            if event:
+                events.append(event)
+        return ratios, events
+
+    def test_dm_ratio_is_zero_up_to_i0(self, trace):
+        ratios, _ = trace
+        assert ratios[: 2 * self.K] == [None] * (2 * self.K)  # needs two full MSLs
+        flat = ratios[2 * self.K : self.I0 + 1]
+        assert flat == pytest.approx([0.0] * len(flat), abs=1e-9)
+
+    def test_dm_ratio_rises_to_its_extremum_3_at_i0_plus_k(self, trace):
+        ratios, _ = trace
+        rising = ratios[self.I0 : self.I0 + self.K + 1]
+        assert all(b > a for a, b in zip(rising, rising[1:], strict=False))
+        assert ratios[self.I0 + self.K] == pytest.approx(3.0)
+        assert max(r for r in ratios if r is not None) == pytest.approx(3.0)
+
+    def test_dm_ratio_is_zero_again_after_i0_plus_2k(self, trace):
+        ratios, _ = trace
+        after = ratios[self.I0 + 2 * self.K + 1 :]
+        assert after == pytest.approx([0.0] * len(after), abs=1e-9)
+        assert ratios[self.I0 + 2 * self.K - 1] > 0
+
+    def test_exactly_one_event_at_i0_plus_k_plus_eps(self, trace):
+        _, events = trace
+        assert len(events) == 1
+        event = events[0]
+        assert event.index == self.I0 + self.K + self.EPS
+        assert event.change_index == self.I0
+        assert event.signature == (0, 1, 1, 1)
+        assert event.slope_before == pytest.approx(1.0)
+        assert event.slope_after == pytest.approx(4.0)
+        assert event.dm_ratio == pytest.approx(3.0)
+
+
+# Figure 4's classes on a moment-like signal: level 0.3 N·m, slopes in N·m per 10 ms sample.
+N, CHANGE = 700, 350
+L_CURVES = {
+    "change after constancy": (piecewise_linear(N, CHANGE, 0.0, -2e-4, level=0.3), (0, 0, -1, -1)),
+    "roof": (piecewise_linear(N, CHANGE, 2e-4, -2e-4, level=0.3), (0, 1, -1, -1)),
+    "valley": (piecewise_linear(N, CHANGE, -2e-4, 2e-4, level=0.3), (0, -1, 1, 1)),
+    "slope change": (piecewise_linear(N, CHANGE, 1e-4, 3e-4, level=0.3), (0, 1, 1, 1)),
+    "slope decrease": (piecewise_linear(N, CHANGE, 3e-4, 1e-4, level=0.3), (0, 1, 1, -1)),
+    "slope to zero": (piecewise_linear(N, CHANGE, 2e-4, 0.0, level=0.3), (0, 1, 0, -1)),
+    "jump up": (piecewise_linear(N, CHANGE, 0.0, 0.0, jump=5e-3, level=0.3), (1, 0, 0, 0)),
+    "jump down, slope to zero": (
+        piecewise_linear(N, CHANGE, 2e-4, 0.0, jump=-5e-3, level=0.3),
+        (-1, 1, 0, -1),
+    ),
+}
+
+
+@pytest.mark.parametrize("name", L_CURVES)
+def test_curve_class_noise_free(name):
+    signal, signature = L_CURVES[name]
+    (event,) = run(SlopeChangeDetector(HOSE), signal)
+    assert event.signature == signature
+    assert event.change_index == CHANGE
+    assert event.index == CHANGE + HOSE.k + HOSE.eps_search
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("name", L_CURVES)
+def test_curve_class_with_noise(name, seed):
+    signal, signature = L_CURVES[name]
+    (event,) = run(SlopeChangeDetector(HOSE), with_noise(signal, NOISE, seed))
+    assert event.signature == signature
+    assert abs(event.change_index - CHANGE) <= 2
+    assert event.index == event.change_index + HOSE.k + HOSE.eps_search
+
+
+def test_jump_size_is_estimated():
+    (event,) = run(SlopeChangeDetector(HOSE), L_CURVES["jump down, slope to zero"][0])
+    assert event.jump == pytest.approx(-5e-3)
+    assert event.slope_before == pytest.approx(2e-4)
+    assert event.slope_after == pytest.approx(0.0, abs=1e-12)
+
+
+def test_sign_of_the_feature_does_not_matter():
+    signal, _ = L_CURVES["roof"]
+    up = run(SlopeChangeDetector(HOSE), signal)
+    down = run(SlopeChangeDetector(HOSE), -signal)
+    assert [e.change_index for e in up] == [e.change_index for e in down] == [CHANGE]
+    assert down[0].signature == tuple(-s for s in up[0].signature)
+
+
+def test_small_relative_slope_change_is_not_a_transition():
+    # 1e-3 -> 1.3e-3 per sample passes dm_min but is only a 30 % change (< dm_ratio_min)
+    signal = piecewise_linear(N, CHANGE, 1e-3, 1.3e-3, level=0.3)
+    assert run(SlopeChangeDetector(HOSE), signal) == []
+
+
+def test_changes_are_found_one_after_another():
+    # N -> E/F -> E/E as in Figure 12: flat, a gentle rise, a steeper rise, then a release.
+    signal = kinks(1200, [300, 600, 900], [0.0, 5e-5, 2e-4, 0.0], level=0.3)
+    events = run(SlopeChangeDetector(HOSE), with_noise(signal, NOISE, 7))
+    assert [e.signature for e in events] == [(0, 0, 1, 1), (0, 1, 1, 1), (0, 1, 0, -1)]
+    assert all(abs(e.change_index - c) <= 2 for e, c in zip(events, [300, 600, 900], strict=True))
+
+
+def test_no_event_on_constant_slope_with_noise():
+    signal = with_noise(piecewise_linear(100_000, 0, 1e-4, 1e-4, level=0.3), NOISE, 11)
+    assert run(SlopeChangeDetector(HOSE), signal) == []
+
+
+def test_no_event_on_a_constant_noisy_level():
+    signal = with_noise(np.full(20_000, 0.3), NOISE, 12)
+    assert run(SlopeChangeDetector(HOSE), signal) == []
+
+
+def test_noise_above_sigma_max_invalidates_the_windows():
+    signal, _ = L_CURVES["slope change"]
+    assert run(SlopeChangeDetector(HOSE), with_noise(signal, 3 * HOSE.sigma_max, 3)) == []
+
+
+def test_a_spike_in_a_window_invalidates_it():
+    signal, _ = L_CURVES["slope change"]
+    noisy = with_noise(signal, NOISE, 4)
+    noisy[CHANGE + 40] += 20 * NOISE  # inside the MSL after the change
+    assert run(SlopeChangeDetector(HOSE), noisy) == []
+    assert len(run(SlopeChangeDetector(HOSE), with_noise(signal, NOISE, 4))) == 1
+
+
+def test_changes_closer_than_k_have_no_straight_windows_and_are_not_reported():
+    # Each MSL pair would straddle the other change; this is the method's resolution limit.
+    signal = kinks(900, [300, 340], [0.0, 2e-4, 0.0], level=0.3)
+    assert run(SlopeChangeDetector(HOSE), signal) == []
+    signal = kinks(900, [300, 300 + HOSE.k], [0.0, 2e-4, 0.0], level=0.3)
+    assert [e.change_index for e in run(SlopeChangeDetector(HOSE), signal)] == [300, 380]
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_sample_raises_and_leaves_the_detector_unchanged(bad):
+    signal, _ = L_CURVES["roof"]
+    reference = run(SlopeChangeDetector(HOSE), signal)
+    detector = SlopeChangeDetector(HOSE)
+    events = []
+    for j, x in enumerate(signal.tolist()):
+        if j in (10, CHANGE, CHANGE + 50):
+            with pytest.raises(NonFiniteSampleError) as info:
+                detector.update(bad)
+            assert info.value.index == j
+        if (event := detector.update(x)) is not None:
+            events.append(event)
+    assert events == reference
+
+
+def test_reset_forgets_everything():
+    signal, _ = L_CURVES["valley"]
+    detector = SlopeChangeDetector(HOSE)
+    run(detector, signal[:400])
+    detector.reset()
+    assert detector.slope is None
+    assert run(detector, signal) == run(SlopeChangeDetector(HOSE), signal)
+
+
+def test_memory_stays_bounded():
+    detector = SlopeChangeDetector(HOSE)
+    signal = with_noise(piecewise_linear(60_000, 0, 1e-4, 1e-4), NOISE, 5).tolist()
+    run(detector, np.array(signal[:10_000]))
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    for x in signal[10_000:]:
+        detector.update(x)
+    after = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    growth = sum(s.size_diff for s in after.compare_to(before, "filename"))
+    assert growth < 16_384  # bytes, after 50 000 samples
+
+
+def test_long_runs_do_not_drift():
+    # 10^5 samples at a large offset: the running sums are resynchronised, slopes stay exact.
+    detector = SlopeChangeDetector(figure_8_params())
+    for j in range(100_000):
+        detector.update(1000.0 + 0.5 * j)
+    assert detector.slope == pytest.approx(0.5, rel=1e-12)
+
+
+_slopes = st.floats(-5.0, 5.0).filter(lambda m: abs(m) < 1e-3 or abs(m) > 0.05)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    k=st.integers(3, 30),
+    eps=st.integers(1, 8),
+    before=_slopes,
+    after=_slopes,
+    level=st.floats(-100.0, 100.0),
+)
+def test_any_single_kink_is_found_exactly_or_not_at_all(k, eps, before, after, level):
+    params = SlopeChangeParams(k, eps, 1e-7, 4.5, dm_ratio_min=0.5, dm_min=0.01, jump_min=1.0)
+    dm = after - before
+    ratio = abs(dm) / max(abs(before), 0.01)
+    assume(abs(abs(dm) - 0.01) > 1e-6 and abs(ratio - 0.5) > 1e-6)  # not on a threshold
+    change = 3 * k + eps
+    signal = piecewise_linear(6 * k + 3 * eps, change, before, after, level=level)
+    events = run(SlopeChangeDetector(params), signal)
+    expected = abs(dm) >= 0.01 and ratio >= 0.5
+    assert len(events) == int(expected)
+    if expected:
+        (event,) = events
+        assert event.change_index == change
+        sign = 1 if dm > 0 else -1
+        assert event.signature[0] == 0  # a kink is never reported as a jump
+        assert event.signature[3] == sign
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    k=st.integers(3, 30),
+    eps=st.integers(1, 8),
+    slope=st.floats(-0.5, 0.5),
+    jump=st.floats(-50.0, 50.0).filter(lambda j: abs(j) > 2.0),
+)
+def test_any_single_jump_is_found_with_its_sign(k, eps, slope, jump):
+    params = SlopeChangeParams(k, eps, 1e-6, 4.5, dm_ratio_min=0.5, dm_min=0.01, jump_min=1.0)
+    change = 3 * k + eps
+    signal = piecewise_linear(6 * k + 3 * eps, change, slope, slope, jump=jump)
+    (event,) = run(SlopeChangeDetector(params), signal)
+    assert event.change_index == change
+    assert event.signature[0] == (1 if jump > 0 else -1)
+    assert event.signature[1] == event.signature[2]
+    assert event.signature[3] == 0
+    assert event.jump == pytest.approx(jump, rel=1e-6)
