@@ -52,8 +52,8 @@ def damped_release(
 ) -> Signal:
     """A level (or ramp) that is released at ``change`` and rings down to ``level_after``.
 
-    After the release f = level_after + (f(change) - level_after) cos(2π t / period) exp(-damping t):
-    continuous, starting from the old level, as when a pressed DLO slips off (Figure 10).
+    After the release f = level_after + (f(change) - level_after) cos(2π t / T) exp(-damping t)
+    with T = period: continuous, from the old level, as when a pressed DLO slips off (Figure 10).
     """
     t = np.arange(n, dtype=np.float64) - change
     before = level_before + slope_before * t

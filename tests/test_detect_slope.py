@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import tracemalloc
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -53,7 +54,7 @@ class TestFigure8:
     def test_dm_ratio_rises_to_its_extremum_3_at_i0_plus_k(self, trace):
         ratios, _ = trace
         rising = ratios[self.I0 : self.I0 + self.K + 1]
-        assert all(b > a for a, b in zip(rising, rising[1:], strict=False))
+        assert all(b > a for a, b in pairwise(rising))
         assert ratios[self.I0 + self.K] == pytest.approx(3.0)
         assert max(r for r in ratios if r is not None) == pytest.approx(3.0)
 

@@ -45,8 +45,8 @@ The paper states this for rising slopes (m > 0, Δm > 0) and leaves the other si
 6. **Noise-free signals.** A perfect line has σ = 0, so the MaxDev test allows a rounding
    margin of 1e-9 times the magnitude of the samples.
 
-Signature: a = sign(unexplained jump) (0 below jump_min), b = sign(slope before), c = sign(slope after)
-(0 below Δm_min), d = sign(Δm) (0 below Δm_min).
+Signature: a = sign(unexplained jump) (0 below jump_min), b = sign(slope before),
+c = sign(slope after) (0 below Δm_min), d = sign(Δm) (0 below Δm_min).
 
 Cost: O(1) per sample from two running sums (Σy and Σjy over the window; recomputed exactly
 once per buffer length), rings for the history and monotonic deques for the ±ε extremum

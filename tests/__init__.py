@@ -1,0 +1,1 @@
+"""Tests; hardware-free, against the fakes."""
