@@ -9,6 +9,7 @@ built-in exception a caller would naturally catch (``ValueError``)::
      |    +-- SignalFileError        a signal file cannot be read as samples (.path, .line)
      |    +-- ConfigError            a config or parameter file is invalid (.path, .key)
      |    +-- ContactExpressionError a contact-set expression does not parse (.text, .column)
+     +-- MissingExtraError           (also ImportError): an optional package is not installed
 
 Later parts (drivers, control, tasks) add their branches here.
 """
@@ -72,3 +73,11 @@ class ContactExpressionError(InputError):
         self.column = column
         pointer = " " * column + "^"
         super().__init__(f"{message} at column {column + 1}:\n  {text}\n  {pointer}")
+
+
+class MissingExtraError(DlodError, ImportError):
+    """An optional part needs a package that is not installed (an extra of dlod)."""
+
+    def __init__(self, feature: str, extra: str, module: str) -> None:
+        self.extra = extra
+        super().__init__(f"{feature} needs {module}: pip install 'dlod[{extra}]'")

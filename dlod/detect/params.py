@@ -9,12 +9,14 @@ from pydantic.dataclasses import dataclass
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-MAXDEV_MAX_FIGURE_12 = 4.5
+MAXDEV_MAX_FIGURE_12 = 6.0
 """Our choice of ``maxdev_max`` for the Figure 12 sets (the paper does not give one).
 
-For k + 1 = 81 Gaussian residuals the largest exceeds 4.5 sigma in about 0.06 % of windows, so
-noise alone almost never invalidates a window, while one spike of more than about 5 sigma above
-the noise does.
+For k + 1 = 81 Gaussian residuals the largest exceeds 6 sigma in about one window in 10^7, so
+white noise does not invalidate windows, while one spike of more than about 8 sigma does. The
+paper smooths with a moving average first; that rounds a kink over a few samples, and the MSL
+that starts there deviates from it by up to about 5 sigma (moving average of 5 samples), which
+4.5 would already reject.
 """
 
 
@@ -33,7 +35,7 @@ class SlopeChangeParams:
     :param dm_ratio_min: smallest relative slope change |Δm| / max(|m_before|, dm_min).
     :param dm_min: smallest absolute slope change |Δm|; slopes smaller than this count as 0.
     :param jump_min: smallest level jump between the two MSLs; None means
-        3 * maxdev_max * sigma_max (see :attr:`jump_threshold`).
+        2 * maxdev_max * sigma_max (see :attr:`jump_threshold`).
     """
 
     k: Annotated[int, Field(ge=2)]
@@ -49,14 +51,13 @@ class SlopeChangeParams:
         """The jump threshold in use.
 
         Over a continuous signal two valid windows can still show a step at their junction:
-        at most the largest deviation each may have (maxdev_max * sigma_max) plus the slope
-        change there. A gentle kink just inside one window comes closest; with maxdev_max = 4.5
-        the worst case is 9.1 sigma_max for k = 20 and 5.1 sigma_max for k = 80. The default,
-        three times the largest deviation a valid window may have, keeps clear of both.
+        each MSL may miss its samples by up to maxdev_max * sigma_max. The default is that bound,
+        twice the largest deviation a valid window may have. The worst case measured, a gentle
+        kink just inside one window, is about 6 sigma_max for maxdev_max = 6 (bench/README.md).
         """
         if self.jump_min is not None:
             return self.jump_min
-        return 3.0 * self.maxdev_max * self.sigma_max
+        return 2.0 * self.maxdev_max * self.sigma_max
 
     @classmethod
     def ruler(cls, **overrides: float | None) -> SlopeChangeParams:

@@ -1,0 +1,109 @@
+"""The ``dlod`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from dlod import __version__
+from dlod.errors import DlodError
+
+EXIT_INPUT_ERROR = 2  # bad input or configuration, reported without a traceback
+
+_SLOPE_FLAGS = {
+    "k": int,
+    "eps_search": int,
+    "sigma_max": float,
+    "maxdev_max": float,
+    "dm_ratio_min": float,
+    "dm_min": float,
+    "jump_min": float,
+}
+_OSCILLATION_FLAGS = {"t_min": int, "a_min": float, "n_min": int, "t_max": int}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``dlod`` console script; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args))
+    except DlodError as error:
+        sys.stderr.write(f"dlod {args.command}: error: {error}\n")
+        return EXIT_INPUT_ERROR
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="dlod", description="Robot manipulation of deformable linear objects."
+    )
+    parser.add_argument("--version", action="version", version=f"dlod {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_detect(commands)
+    return parser
+
+
+def _add_detect(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    detect = commands.add_parser(
+        "detect",
+        help="run the transition detectors over a recorded feature signal",
+        description=(
+            "Run the slope-change (L) and oscillation (P) detectors over one signal and print "
+            "one JSON line per event. Parameters: --preset, then --params FILE.toml, then flags."
+        ),
+    )
+    detect.add_argument("signal", type=Path, help="a .csv file (one column chosen) or a .npy array")
+    detect.add_argument("--column", help="CSV column name or 0-based index")
+    detect.add_argument("--params", type=Path, metavar="FILE.toml", help="detector parameters")
+    detect.add_argument(
+        "--preset", choices=["hose", "ruler"], help="the paper's Figure 12 slope-change set"
+    )
+    detect.add_argument("--smoothing", type=int, metavar="N", help="moving-average length")
+    slope = detect.add_argument_group("slope-change detector (L)")
+    for name, kind in _SLOPE_FLAGS.items():
+        slope.add_argument(f"--{name.replace('_', '-')}", type=kind, dest=name)
+    oscillation = detect.add_argument_group("oscillation detector (P)")
+    for name, kind in _OSCILLATION_FLAGS.items():
+        oscillation.add_argument(f"--{name.replace('_', '-')}", type=kind, dest=name)
+    detect.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the run (extra 'plot')")
+    detect.set_defaults(handler=_detect)
+
+
+def _detect(args: argparse.Namespace) -> int:
+    from dlod.detect.config import load_detector_config
+    from dlod.detect.offline import run_detectors
+    from dlod.detect.signal_file import load_signal
+
+    config = load_detector_config(
+        args.params,
+        slope_overrides=_given(args, _SLOPE_FLAGS),
+        oscillation_overrides=_given(args, _OSCILLATION_FLAGS),
+        preset=args.preset,
+        smoothing=args.smoothing,
+    )
+    if config.slope is None and config.oscillation is None:
+        raise DlodError("no detector configured: give --preset, --params FILE.toml or the flags")
+    samples = load_signal(args.signal, args.column)
+    for name, params in (("slope-change", config.slope), ("oscillation", config.oscillation)):
+        if params is None:
+            sys.stderr.write(f"dlod detect: note: no {name} parameters, that detector is off\n")
+    run = run_detectors(samples, config.slope, config.oscillation, config.smoothing)
+    for event in run.events:
+        sys.stdout.write(json.dumps(event.to_dict()) + "\n")
+    if args.plot is not None:
+        from dlod.detect.plot import plot_run
+
+        plot_run(run, args.plot, title=str(args.signal))
+    return 0
+
+
+def _given(args: argparse.Namespace, flags: dict[str, type]) -> dict[str, Any]:
+    return {name: getattr(args, name) for name in flags if getattr(args, name) is not None}
+
+
+if __name__ == "__main__":
+    sys.exit(main())
