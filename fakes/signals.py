@@ -34,7 +34,7 @@ def kinks(n: int, changes: list[int], slopes: list[float], level: float = 0.0) -
     """A continuous polyline with slope ``slopes[j]`` after ``changes[j - 1]``."""
     if len(slopes) != len(changes) + 1:
         raise ValueError("one slope more than changes")
-    increments = np.full(n, slopes[0])
+    increments = np.full(n, slopes[0], dtype=np.float64)
     for change, slope in zip(changes, slopes[1:], strict=True):
         increments[change + 1 :] = slope
     increments[0] = 0.0

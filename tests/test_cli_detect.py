@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -19,7 +20,9 @@ EXAMPLE = ROOT / "examples" / "signals" / "hose_groove_moment.csv"
 PARAMS = ROOT / "examples" / "detect" / "hose.toml"
 
 
-def detect(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, list[dict], str]:
+def detect(
+    capsys: pytest.CaptureFixture[str], *args: str | Path
+) -> tuple[int, list[dict[str, Any]], str]:
     status = main(["detect", *map(str, args)])
     out, err = capsys.readouterr()
     return status, [json.loads(line) for line in out.splitlines()], err

@@ -45,12 +45,21 @@ def test_release_from_a_pressing_contact(sigma):
 
 @pytest.mark.parametrize("sigma", [0.0, NOISE])
 def test_table_1_model_from_rest(sigma):
-    (event,) = run(OscillationDetector(PARAMS), with_noise(SINE, sigma, 2))
+    # a sine from rest: the rest level is the pivot, estimates need extrema of the sine only
+    (event,) = run(OscillationDetector(OscillationParams(8, 1e-3, 4)), with_noise(SINE, sigma, 2))
     assert event.signature == (0, 1, 1)  # same centre, first swing up, decaying
     assert abs(event.change_index - CHANGE) <= 1
     assert event.level_after == pytest.approx(0.3, abs=1e-4)
     assert event.damping == pytest.approx(0.02, rel=0.1)
     assert event.amplitude > 0
+
+
+def test_table_1_model_is_found_one_swing_earlier_with_n_min_3():
+    (early,) = run(OscillationDetector(PARAMS), SINE)
+    (late,) = run(OscillationDetector(OscillationParams(8, 1e-3, 4)), SINE)
+    assert early.change_index == late.change_index == pytest.approx(CHANGE, abs=1)
+    assert late.index - early.index == pytest.approx(20, abs=5)  # about half a period
+    assert early.signature[1] == 1  # first swing up; centre and damping are biased (see module)
 
 
 def test_report_comes_at_the_n_min_th_extremum():
@@ -66,7 +75,7 @@ def test_report_comes_at_the_n_min_th_extremum():
 
 def test_growing_oscillation_has_negative_damping():
     growing = damped_sine(N, CHANGE, 0.3, amplitude=2e-3, damping=-0.005, period=40)
-    (event, *_) = run(OscillationDetector(PARAMS), growing)
+    (event, *_) = run(OscillationDetector(OscillationParams(8, 1e-3, 4)), growing)
     assert event.signature[2] == -1
     assert event.damping == pytest.approx(-0.005, rel=0.1)
 

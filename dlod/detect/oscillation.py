@@ -6,28 +6,39 @@ are at least A_min apart by construction.
 
 The paper detects an oscillation "when there are n_min consecutive extrema, each having a
 temporal distance of at least T_min and an elongational distance of at least A_min to the
-preceding one". The extremum preceding the first of them is the *pivot*, where the oscillation
-began; after a release from a steady or sloped level it is the old level. A swing (the move to
-the next extremum) shorter than T_min, or longer than T_max if given, starts a new chain with its
-extremum as the pivot. So does a swing that took more than twice as long as the one after it:
-it belongs to the slow motion before the oscillation (the ramp of a pressing contact that then
-slips off), and the extremum between them becomes the pivot. One event per chain.
+preceding one". Here the first of the n_min extrema is the chain's *pivot*, where the ringing
+starts: after a release from a steady or rising level it is the old level, which is the first
+extremum of the ringing. Counting it makes the detection come one swing earlier, which matters
+for strongly damped DLOs. Chains are cut where a motion is not part of one oscillation:
 
-Estimates, from the pivot and the last three extrema e1, e2, e3 (all after the pivot):
+- an extremum less than T_min after the previous one, or reached by a swing longer than T_max (if
+  given), starts a new chain as its pivot;
+- a swing that took more than three times as long as the one after it is the slow motion before
+  the oscillation (the ramp of a pressing contact that then slips off): the extremum between
+  them becomes the pivot. A swing's time runs from where the signal left the previous extremum
+  (its departure: the last sample within A_min / 2 of it) to the next extremum, so a rest
+  before the ringing does not count;
+- a chain that has had no new extremum for three times its last swing is over, and the search
+  starts afresh from the current sample, so that the rest before the next ringing is its pivot.
 
-- change_index: the pivot's departure, the last sample at which the signal was still within
-  A_min / 2 of the pivot's value; level_before (a): the mean of the T_min samples ending there.
+One event per chain, when it reaches n_min extrema. Estimates from the pivot and the last three
+extrema v1, v2, v3 of the chain (for n_min = 3, the pivot is v1):
+
+- change_index: the pivot's departure; level_before (a): the mean of the T_min samples ending
+  there.
 - level_after: the centre of the oscillation. With the decay ratio q = -(v3 - v2) / (v2 - v1)
   of successive swings it is v2 + (v3 - v2) / (1 + q), exact for a geometrically decaying
   alternation (Aitken's Δ² extrapolation).
-- damping (c), per sample: -ln(q) / (t3 - t2); period: twice the mean duration of the swings
-  after the first (the first may start from rest and take a quarter period only).
-- amplitude (b): e1's distance from the centre, signed like the first swing.
+- damping (c), per sample: -ln(q) / (t3 - t2); period: twice the mean time between extrema
+  after the pivot.
+- amplitude (b): the largest distance of v1, v2, v3 from the centre, signed like the first
+  swing.
 
-Limits: an oscillation that starts from rest in the direction the signal was already moving
-(a step up, a pause, then ringing that starts upwards) has no extremum at its start; its pivot is
-its first extremum and change_index comes a quarter period late. With n_min = 3 and a release
-that also jumps, the centre and damping come from the first three extrema after the jump.
+Limits: for Table 1's own model, a sine that starts from rest, the pivot is the rest level, not
+an extremum of the sine, and with n_min = 3 the damping is underestimated (it can come out as
+growing); n_min >= 4 estimates from extrema of the sine only. An oscillation that starts in the
+direction the signal was already moving (a step up, no pause, then ringing upwards) has its first
+peak as pivot, a quarter period late.
 
 Cost: O(1) per sample; a chain keeps only its pivot and its last three extrema.
 """
@@ -36,7 +47,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 
 from dlod.detect.events import OscillationEvent
 from dlod.detect.filters import MovingAverage
@@ -45,30 +55,27 @@ from dlod.errors import NonFiniteSampleError
 
 SUSTAINED_RATIO = 0.05
 """|ln q| below this means sustained (damping sign 0): amplitude within ~5 % per half period."""
+SLOW_SWING = 3
+"""A swing this many times longer than the next is not part of the same oscillation."""
+QUIET_SWINGS = 3
+"""A chain without a new extremum for this many times its last swing is over."""
 
 
-@dataclass(frozen=True, slots=True)
 class _Extremum:
-    index: int
-    value: float
-    is_max: bool
-    departure: int  # last sample still within a_min / 2 of the value, before the next swing
-    level: float  # mean of the t_min samples ending at departure
+    """A running maximum or minimum; once confirmed, an extremum of the signal."""
 
-
-class _Candidate:
-    """The running maximum (or minimum) that may become the next extremum."""
-
-    __slots__ = ("departure", "index", "is_max", "level", "value")
+    __slots__ = ("confirmed_at", "departure", "index", "is_max", "level", "value")
 
     def __init__(self, is_max: bool, value: float, index: int, level: float) -> None:
         self.is_max = is_max
         self.value = value
         self.index = index
-        self.departure = index
-        self.level = level
+        self.departure = index  # last sample within a_min / 2 of value before the next swing
+        self.level = level  # mean of the t_min samples ending at departure
+        self.confirmed_at = index  # the sample that left it by a_min
 
     def track(self, x: float, i: int, level: float, band: float) -> None:
+        """Follow the signal beyond the value, or note it staying near."""
         beyond = x >= self.value if self.is_max else x <= self.value
         if beyond:
             self.value, self.index = x, i
@@ -77,9 +84,6 @@ class _Candidate:
 
     def left_by(self, x: float, a_min: float) -> bool:
         return x <= self.value - a_min if self.is_max else x >= self.value + a_min
-
-    def freeze(self) -> _Extremum:
-        return _Extremum(self.index, self.value, self.is_max, self.departure, self.level)
 
 
 class OscillationDetector:
@@ -94,14 +98,9 @@ class OscillationDetector:
         """Forget every sample, as if newly built."""
         self._count = 0
         self._mean.reset()
-        self._high: _Candidate | None = None
-        self._low: _Candidate | None = None
-        self._pivot: _Extremum | None = None  # where the current chain of swings began
-        self._recent: deque[_Extremum] = deque(maxlen=3)  # the last extrema after the pivot
-        self._swings = 0  # qualifying swings since the pivot
-        self._last_swing = 0  # samples the latest swing took
-        self._later_spacing = 0  # samples taken by the swings after the first
-        self._reported = False
+        self._high: _Extremum | None = None  # candidates for the next extremum
+        self._low: _Extremum | None = None
+        self._end_chain()
 
     def update(self, x: float) -> OscillationEvent | None:
         """Add sample ``x``; return the event it completes, if any.
@@ -113,54 +112,66 @@ class OscillationDetector:
         self._count = i + 1
         level = self._mean.update(x)
         a_min = self.params.a_min
-        band = a_min / 2
-        if self._high is None and self._low is None:
-            self._high = _Candidate(True, x, i, level)
-            self._low = _Candidate(False, x, i, level)
+        if self._chain_is_quiet(i):
+            self._end_chain()
+            self._high = self._low = None
+        if self._high is None and self._low is None:  # the search starts here, either way
+            self._high = _Extremum(True, x, i, level)
+            self._low = _Extremum(False, x, i, level)
             return None
         for candidate in (self._high, self._low):
             if candidate is not None:
-                candidate.track(x, i, level, band)
+                candidate.track(x, i, level, a_min / 2)
         for candidate in (self._high, self._low):
             if candidate is not None and candidate.left_by(x, a_min):
-                extremum = candidate.freeze()
+                candidate.confirmed_at = i
                 # the swing away from it is the hunt for the opposite extremum
-                opposite = _Candidate(not extremum.is_max, x, i, level)
-                self._high, self._low = (None, opposite) if extremum.is_max else (opposite, None)
-                return self._add(extremum, i)
+                opposite = _Extremum(not candidate.is_max, x, i, level)
+                self._high, self._low = (None, opposite) if candidate.is_max else (opposite, None)
+                return self._add(candidate, i)
         return None
 
+    def _chain_is_quiet(self, i: int) -> bool:
+        if self._members < 2:
+            return False
+        return i - self._recent[-1].confirmed_at > QUIET_SWINGS * self._last_swing
+
+    def _end_chain(self) -> None:
+        self._pivot: _Extremum | None = None  # the first extremum of the chain
+        self._recent: deque[_Extremum] = deque(maxlen=3)  # its last three (pivot included)
+        self._members = 0
+        self._last_swing = 0  # samples the latest swing took
+        self._later_spacing = 0  # samples between the extrema after the pivot
+        self._reported = False
+
+    def _start_chain(self, pivot: _Extremum) -> None:
+        self._end_chain()
+        self._pivot = pivot
+        self._recent.append(pivot)
+        self._members = 1
+
     def _add(self, extremum: _Extremum, i: int) -> OscillationEvent | None:
-        previous = self._recent[-1] if self._recent else self._pivot
         p = self.params
-        spacing = extremum.index - previous.index if previous is not None else 0
-        if previous is None or spacing < p.t_min or (p.t_max is not None and spacing > p.t_max):
-            self._restart(extremum)
+        if not self._recent:
+            self._start_chain(extremum)
             return None
-        if self._swings and self._last_swing > 2 * spacing:
-            self._restart(previous)  # that swing was too slow to belong to this oscillation
-        pivot = self._pivot
-        if pivot is None:
+        previous = self._recent[-1]
+        spacing = extremum.index - previous.index
+        swing = extremum.index - previous.departure
+        if spacing < p.t_min or (p.t_max is not None and swing > p.t_max):
+            self._start_chain(extremum)
             return None
+        if self._members >= 2 and self._last_swing > SLOW_SWING * swing:
+            self._start_chain(previous)
         self._recent.append(extremum)
-        self._swings += 1
-        if self._swings == 1:
-            self._last_swing = extremum.index - pivot.departure
-        else:
-            self._last_swing = spacing
+        self._members += 1
+        if self._members > 2:
             self._later_spacing += spacing
-        if self._swings < p.n_min or self._reported:
+        self._last_swing = swing
+        if self._members < p.n_min or self._reported or self._pivot is None:
             return None
         self._reported = True
-        return self._event(i, pivot)
-
-    def _restart(self, pivot: _Extremum) -> None:
-        self._pivot = pivot
-        self._recent.clear()
-        self._swings = 0
-        self._last_swing = 0
-        self._later_spacing = 0
-        self._reported = False
+        return self._event(i, self._pivot)
 
     def _event(self, i: int, pivot: _Extremum) -> OscillationEvent:
         e1, e2, e3 = self._recent
@@ -169,6 +180,7 @@ class OscillationDetector:
         damping = -math.log(ratio) / (e3.index - e2.index)
         swing = -1 if pivot.is_max else 1
         shift = centre - pivot.level
+        amplitude = max(abs(e.value - centre) for e in self._recent)
         return OscillationEvent(
             index=i,
             change_index=pivot.departure,
@@ -179,8 +191,8 @@ class OscillationDetector:
             ),
             level_before=pivot.level,
             level_after=centre,
-            amplitude=swing * abs(e1.value - centre),
+            amplitude=swing * amplitude,
             damping=damping,
-            period=2 * self._later_spacing / (self._swings - 1),
-            extrema=self._swings,
+            period=2 * self._later_spacing / (self._members - 2) if self._members > 2 else 0.0,
+            extrema=self._members,
         )

@@ -89,7 +89,8 @@ class OscillationParams:
     :param a_min: smallest difference in f's unit between consecutive extrema (A_min).
     :param n_min: consecutive extrema that make an oscillation; three are the fewest that
         define one (two define only a swing).
-    :param t_max: largest distance in samples between consecutive extrema, or None.
+    :param t_max: largest time in samples of a swing between consecutive extrema, or None.
+        Without it, any slow back-and-forth motion (a roof, then a valley) also counts.
     """
 
     t_min: Annotated[int, Field(ge=1)]

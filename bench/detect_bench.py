@@ -1,0 +1,283 @@
+"""Benchmark of the transition detectors (not a test): cost per sample and detection quality.
+
+    python bench/detect_bench.py            # about a minute on a 2-core machine
+    python bench/detect_bench.py --quick    # fewer signals, for a smoke run
+
+Prints three tables; bench/README.md records a run.
+
+1. Cost per sample of SlopeChangeDetector for k = 20, 80, 800 (must not grow with k) and of
+   OscillationDetector, on a noisy ramp and on a signal full of kinks.
+2. Detection quality on synthetic signals of four classes (kinks, jumps, roofs, damped
+   oscillations after a release) at three noise levels: F1 with a margin of 10 samples on the
+   change index, mean and largest detection delay (event index minus true change), and false
+   alarms per 10^4 samples. "paper" runs both online detectors with the Figure 12 hose set
+   (and OscillationParams(5, 1e-3, 3, t_max=60)). The offline references are ruptures
+   Window(width=2k) with model "clinear" (a continuous linear spline, as asked for) and with
+   model "linear" (independent lines, regressors [t, 1], which can also follow a jump), both told
+   the true number of changes (an oracle the online detector is not given). A breakpoint b is
+   the first sample of the new segment; the clinear model pins its kink at b - 1, which is what
+   is scored for it.
+3. The largest jump a kink can fake through two valid windows (see
+   SlopeChangeParams.jump_threshold), for maxdev_max = 6.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+import ruptures as rpt
+
+from dlod.detect import (
+    OscillationDetector,
+    OscillationParams,
+    SlopeChangeDetector,
+    SlopeChangeParams,
+)
+from fakes.signals import damped_release, kinks, piecewise_linear, with_noise
+
+HOSE = SlopeChangeParams.hose()
+RINGING = OscillationParams(t_min=5, a_min=1e-3, n_min=3, t_max=60)
+MARGIN = 10  # samples, on the change index
+LENGTH = 3000  # samples per signal (30 s at 100 Hz)
+CHANGES = 4  # per signal, at least 500 samples apart
+NOISE_LEVELS = (1e-5, 2e-5, 4e-5)  # N·m: a quarter, half and all of the paper's sigma_max
+LEVEL = 0.05  # N·m, a hose's |M| range
+
+
+def per_sample_cost(quick: bool) -> None:
+    n = 20_000 if quick else 100_000
+    rng = np.random.default_rng(0)
+    ramp = (LEVEL + 1e-4 * np.arange(n) + rng.normal(0, 2e-5, n)).tolist()
+    changes = list(range(1000, n - 1000, 1000))
+    slopes = [1e-4 * (-1) ** j * (1 + j % 3) for j in range(len(changes) + 1)]
+    busy = with_noise(kinks(n, changes, slopes, LEVEL), 2e-5, 1).tolist()
+    print(f"## Cost per sample ({n} samples, median of 3 runs)\n")
+    print("| detector | k | noisy ramp, µs | kink every 1000 samples, µs |")
+    print("|---|---|---|---|")
+    for k in (20, 80, 800):
+        params = SlopeChangeParams.hose(k=k)
+        row = [_cost(partial(SlopeChangeDetector, params), s) for s in (ramp, busy)]
+        print(f"| SlopeChangeDetector | {k} | {row[0]:.2f} | {row[1]:.2f} |")
+    row = [_cost(partial(OscillationDetector, RINGING), s) for s in (ramp, busy)]
+    print(f"| OscillationDetector | - | {row[0]:.2f} | {row[1]:.2f} |\n")
+
+
+def _cost(
+    make: Callable[[], SlopeChangeDetector | OscillationDetector], samples: list[float]
+) -> float:
+    runs = []
+    for _ in range(3):
+        detector = make()
+        update = detector.update
+        start = time.perf_counter()
+        for x in samples:
+            update(x)
+        runs.append((time.perf_counter() - start) / len(samples) * 1e6)
+    return statistics.median(runs)
+
+
+@dataclass
+class Case:
+    signal: np.ndarray
+    changes: list[int]
+
+
+def _positions(rng: np.random.Generator) -> list[int]:
+    gaps = rng.integers(500, 650, CHANGES)
+    return list(np.cumsum(gaps) + 200)
+
+
+def make_kinks(rng: np.random.Generator) -> Case:
+    """Slope changes of at least 5e-5 per sample and at least 75 % of the slope before."""
+    changes = _positions(rng)
+    slopes = [rng.uniform(-1e-4, 1e-4)]
+    while len(slopes) <= CHANGES:
+        slope = rng.uniform(-2e-4, 2e-4)
+        step = abs(slope - slopes[-1])
+        if step >= 5e-5 and step >= 0.75 * abs(slopes[-1]):
+            slopes.append(slope)
+    return Case(kinks(LENGTH, changes, slopes, LEVEL), changes)
+
+
+def make_roofs(rng: np.random.Generator) -> Case:
+    changes = _positions(rng)
+    sign = rng.choice([-1, 1])
+    slopes = [sign * (-1) ** j * rng.uniform(5e-5, 2e-4) for j in range(CHANGES + 1)]
+    return Case(kinks(LENGTH, changes, slopes, LEVEL), changes)
+
+
+def make_jumps(rng: np.random.Generator) -> Case:
+    changes = _positions(rng)
+    slope = rng.uniform(-5e-5, 5e-5)
+    signal = piecewise_linear(LENGTH, 0, slope, slope, level=LEVEL)
+    for change in changes:
+        signal[change:] += rng.uniform(1e-3, 1e-2) * rng.choice([-1, 1])
+    return Case(signal, changes)
+
+
+def make_releases(rng: np.random.Generator) -> Case:
+    """A steady level that is released, alternately down and up, and rings to the new level."""
+    changes = _positions(rng)
+    signal = np.full(LENGTH, LEVEL)
+    level = LEVEL
+    for j, change in enumerate(changes):
+        new_level = level + (-1) ** (j + 1) * rng.uniform(2e-3, 8e-3)
+        ringing = damped_release(
+            LENGTH, change, level, new_level, rng.uniform(0.01, 0.04), rng.uniform(20, 50)
+        )
+        signal = np.where(np.arange(LENGTH) >= change, ringing, signal)
+        level = new_level
+    return Case(signal, changes)
+
+
+CLASSES = {
+    "kinks": make_kinks,
+    "jumps": make_jumps,
+    "roofs": make_roofs,
+    "damped oscillations": make_releases,
+}
+
+
+def paper(signal: np.ndarray) -> tuple[list[int], list[int]]:
+    """Change indices and detection indices of both online detectors."""
+    detectors = (SlopeChangeDetector(HOSE), OscillationDetector(RINGING))
+    events = [e for x in signal.tolist() for d in detectors if (e := d.update(x)) is not None]
+    return [e.change_index for e in events], [e.index for e in events]
+
+
+def ruptures_clinear(signal: np.ndarray, n_changes: int) -> list[int]:
+    algo = rpt.Window(width=2 * HOSE.k, model="clinear", jump=1).fit(signal)
+    return [int(b) - 1 for b in algo.predict(n_bkps=n_changes)[:-1]]
+
+
+def ruptures_linear(signal: np.ndarray, n_changes: int) -> list[int]:
+    t = np.arange(len(signal)) / len(signal)
+    regression = np.column_stack([signal, t, np.ones_like(t)])
+    algo = rpt.Window(width=2 * HOSE.k, model="linear", jump=1).fit(regression)
+    return [int(b) for b in algo.predict(n_bkps=n_changes)[:-1]]
+
+
+OFFLINE = {"ruptures clinear": ruptures_clinear, "ruptures linear": ruptures_linear}
+
+
+def match(truth: list[int], predicted: list[int]) -> list[tuple[int, int]]:
+    """Pairs (true, predicted index in list), each prediction used once, |error| <= MARGIN."""
+    free = set(range(len(predicted)))
+    pairs = []
+    for t in truth:
+        near = [j for j in free if abs(predicted[j] - t) <= MARGIN]
+        if near:
+            best = min(near, key=lambda j: abs(predicted[j] - t))
+            free.discard(best)
+            pairs.append((t, best))
+    return pairs
+
+
+@dataclass
+class Score:
+    true: int = 0
+    predicted: int = 0
+    hits: int = 0
+    samples: int = 0
+    delays: list[int] | None = None
+
+    def f1(self) -> float:
+        if self.hits == 0:
+            return 0.0
+        precision, recall = self.hits / self.predicted, self.hits / self.true
+        return 2 * precision * recall / (precision + recall)
+
+    def false_alarms(self) -> float:
+        return (self.predicted - self.hits) / self.samples * 1e4
+
+
+def quality(quick: bool) -> None:
+    signals = 4 if quick else 20
+    print(
+        f"## Detection quality ({signals} signals x {CHANGES} changes per cell, margin {MARGIN})\n"
+    )
+    print("| class | noise σ (N·m) | method | F1 | delay mean / max | false alarms / 10^4 |")
+    print("|---|---|---|---|---|---|")
+    for name, make in CLASSES.items():
+        for sigma in NOISE_LEVELS:
+            online = Score(delays=[])
+            offline = {method: Score() for method in OFFLINE}
+            for seed in range(signals):
+                case = make(np.random.default_rng(seed))
+                signal = with_noise(case.signal, sigma, 1000 + seed)
+                changes, detected_at = paper(signal)
+                _add(online, case.changes, changes, detected_at)
+                for method, find in OFFLINE.items():
+                    _add(offline[method], case.changes, find(signal, len(case.changes)), None)
+            delays = online.delays or [0]
+            delay = f"{statistics.mean(delays):.0f} / {max(delays)}" if online.hits else "-"
+            print(f"| {name} | {sigma:g} | paper (online) | {online.f1():.2f} | {delay} | "
+                  f"{online.false_alarms():.1f} |")  # fmt: skip
+            for method, score in offline.items():
+                print(f"| {name} | {sigma:g} | {method} | {score.f1():.2f} | offline | "
+                      f"{score.false_alarms():.1f} |")  # fmt: skip
+    print()
+
+
+def _add(score: Score, truth: list[int], predicted: list[int], detected: list[int] | None) -> None:
+    pairs = match(truth, predicted)
+    score.true += len(truth)
+    score.predicted += len(predicted)
+    score.hits += len(pairs)
+    score.samples += LENGTH
+    if detected is not None and score.delays is not None:
+        score.delays.extend(detected[j] - t for t, j in pairs)
+
+
+def apparent_jumps() -> None:
+    print("## Largest unexplained jump of a noise-free kink seen through two valid windows\n")
+    print("| k | worst jump / sigma_max | where (samples after the kink) |")
+    print("|---|---|---|")
+    for k in (20, 80, 800):
+        worst, where = _worst_apparent_jump(k, maxdev_max=6.0)
+        print(f"| {k} | {worst:.2f} | {where} |")
+    print()
+
+
+def _worst_apparent_jump(k: int, maxdev_max: float) -> tuple[float, int]:
+    """Scale-free: a unit kink; a window pair counts if each passes the MaxDev test."""
+    kink = 4 * k
+    f = piecewise_linear(8 * k, kink, 0.0, 1.0)
+    worst, where = 0.0, 0
+    for i in range(kink - k, kink + 3 * k):
+        left, right = _fit(f[i - 2 * k - 1 : i - k]), _fit(f[i - k : i + 1])
+        sigma = max(left[2], right[2])
+        if sigma < 1e-12 or left[3] > maxdev_max * left[2] or right[3] > maxdev_max * right[2]:
+            continue
+        step = right[1] - (left[1] + (k + 1) * left[0])
+        low, high = sorted((0.0, right[0] - left[0]))
+        unexplained = max(low - step, step - high, 0.0)
+        if unexplained / sigma > worst:
+            worst, where = unexplained / sigma, i - kink
+    return worst, where
+
+
+def _fit(window: np.ndarray) -> tuple[float, float, float, float]:
+    x = np.arange(len(window))
+    slope, intercept = np.polyfit(x, window, 1)
+    residual = window - (slope * x + intercept)
+    return slope, intercept, float(np.sqrt(np.mean(residual**2))), float(np.abs(residual).max())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer samples and signals")
+    args = parser.parse_args()
+    per_sample_cost(args.quick)
+    quality(args.quick)
+    apparent_jumps()
+
+
+if __name__ == "__main__":
+    main()
