@@ -34,9 +34,10 @@ extrema v1, v2, v3 of the chain (for n_min = 3, the pivot is v1):
 - amplitude (b): the largest distance of v1, v2, v3 from the centre, signed like the first
   swing.
 
-Limits: for Table 1's own model, a sine that starts from rest, the pivot is the rest level, not
-an extremum of the sine, and with n_min = 3 the damping is underestimated (it can come out as
-growing); n_min >= 4 estimates from extrema of the sine only. An oscillation that starts in the
+Limits: the estimates with n_min = 3 include the pivot, which is an extremum of the ringing only
+for a release without a jump (a cosine from the old level). For Table 1's own model, a sine from
+rest, and for a release that drops further than it rings, the centre and damping come out biased
+(the damping can even look like growth); n_min >= 4 estimates from the ringing's own extrema. An oscillation that starts in the
 direction the signal was already moving (a step up, no pause, then ringing upwards) has its first
 peak as pivot, a quarter period late.
 
