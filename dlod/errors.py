@@ -5,7 +5,8 @@ built-in exception a caller would naturally catch (``ValueError``)::
 
     DlodError
      +-- InputError                  (also ValueError): bad input, reported with its location
-     |    +-- NonFiniteSampleError   a NaN or inf reached a detector or filter (.index, .value)
+     |    +-- InvalidSampleError     a NaN, inf or absurdly large sample reached a detector
+     |                               or filter (.index, .value)
      |    +-- SignalFileError        a signal file cannot be read as samples (.path, .line)
      |    +-- ConfigError            a config or parameter file is invalid (.path, .key)
      |    +-- ContactExpressionError a contact-set expression does not parse (.text, .column)
@@ -16,7 +17,6 @@ Later parts (drivers, control, tasks) add their branches here.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 
@@ -28,19 +28,27 @@ class InputError(DlodError, ValueError):
     """Input that dlod refuses, with a message that says where it is."""
 
 
-class NonFiniteSampleError(InputError):
-    """A NaN or infinite sample was offered to a detector or filter; its state is unchanged."""
+MAX_SAMPLE_MAGNITUDE = 1e15
+"""Larger samples are refused: running sums of them could overflow, and no sensor feature in
+any unit dlod uses comes near (float64 resolves only 0.1 at this magnitude)."""
+
+
+class InvalidSampleError(InputError):
+    """A NaN, infinite or absurdly large sample was offered; the detector or filter is unchanged."""
 
     def __init__(self, value: float, index: int) -> None:
         self.value = value
         self.index = index
-        super().__init__(f"sample {index} is {value!r}: detectors take finite samples only")
+        super().__init__(
+            f"sample {index} is {value!r}: detectors take finite samples of magnitude up to "
+            f"{MAX_SAMPLE_MAGNITUDE:g}"
+        )
 
     @staticmethod
     def check(value: float, index: int) -> None:
-        """Raise unless ``value`` is finite."""
-        if not math.isfinite(value):
-            raise NonFiniteSampleError(value, index)
+        """Raise unless ``value`` is finite and at most MAX_SAMPLE_MAGNITUDE in magnitude."""
+        if not abs(value) <= MAX_SAMPLE_MAGNITUDE:  # also false for NaN
+            raise InvalidSampleError(value, index)
 
 
 class SignalFileError(InputError):

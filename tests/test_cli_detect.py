@@ -120,6 +120,14 @@ def test_bad_signal_files_give_a_located_error(tmp_path, capsys, name, content, 
     assert "Traceback" not in err
 
 
+def test_absurd_samples_are_refused(tmp_path, capsys):
+    path = write(tmp_path, "huge.csv", "m\n0.1\n1e300\n")
+    status, events, err = detect(capsys, path, "--params", PARAMS)
+    assert status == EXIT_INPUT_ERROR
+    assert events == []
+    assert "huge.csv:3: column 'm' is 1e300" in err
+
+
 def test_bad_npy_files(tmp_path, capsys):
     np.save(tmp_path / "nan.npy", np.array([1.0, np.nan]))
     np.save(tmp_path / "text.npy", np.array(["a", "b"]))

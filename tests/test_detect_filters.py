@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from dlod.detect import MovingAverage
-from dlod.errors import NonFiniteSampleError
+from dlod.errors import InvalidSampleError
 
 
 @given(
@@ -34,10 +34,10 @@ def test_no_drift_after_many_samples():
     assert value == 0.5
 
 
-def test_non_finite_sample_raises_and_leaves_the_filter_unchanged():
+def test_invalid_sample_raises_and_leaves_the_filter_unchanged():
     average = MovingAverage(3)
     average.update(1.0)
-    with pytest.raises(NonFiniteSampleError):
+    with pytest.raises(InvalidSampleError):
         average.update(math.nan)
     assert average.update(2.0) == 1.5
 

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dlod.detect import (
     OscillationDetector,
@@ -14,7 +16,7 @@ from dlod.detect import (
     SlopeChangeDetector,
     SlopeChangeParams,
 )
-from dlod.errors import NonFiniteSampleError
+from dlod.errors import InvalidSampleError
 from fakes.signals import damped_release, damped_sine, piecewise_linear, with_noise
 
 PARAMS = OscillationParams(t_min=8, a_min=1e-3, n_min=3)
@@ -120,14 +122,14 @@ def test_no_event_on_constant_slope_with_noise():
     assert run(OscillationDetector(PARAMS), signal) == []
 
 
-@pytest.mark.parametrize("bad", [math.nan, math.inf])
-def test_non_finite_sample_raises_and_leaves_the_detector_unchanged(bad):
+@pytest.mark.parametrize("bad", [math.nan, math.inf, 1e300])
+def test_invalid_sample_raises_and_leaves_the_detector_unchanged(bad):
     reference = run(OscillationDetector(PARAMS), RELEASE)
     detector = OscillationDetector(PARAMS)
     events = []
     for j, x in enumerate(RELEASE.tolist()):
         if j in (0, CHANGE + 5):
-            with pytest.raises(NonFiniteSampleError):
+            with pytest.raises(InvalidSampleError):
                 detector.update(bad)
         if (event := detector.update(x)) is not None:
             events.append(event)
@@ -148,3 +150,19 @@ def test_parameters_are_validated():
         OscillationParams(t_min=8, a_min=1e-3, n_min=3, t_max=4)
     with pytest.raises(ValueError, match="a_min"):
         OscillationParams(t_min=8, a_min=math.nan, n_min=3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    samples=st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=1, max_size=400),
+    t_min=st.integers(1, 10),
+    a_min=st.floats(1e-6, 10.0),
+    n_min=st.integers(3, 5),
+)
+def test_any_finite_signal_gives_well_formed_events(samples, t_min, a_min, n_min):
+    params = OscillationParams(t_min, a_min, n_min)
+    for event in run(OscillationDetector(params), np.array(samples)):
+        assert all(map(math.isfinite, (event.level_before, event.level_after, event.amplitude)))
+        assert math.isfinite(event.damping)
+        assert event.change_index <= event.index < len(samples)
+        assert set(event.signature) <= {-1, 0, 1}

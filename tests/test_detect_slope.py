@@ -12,7 +12,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from dlod.detect import SlopeChangeDetector, SlopeChangeEvent, SlopeChangeParams
-from dlod.errors import NonFiniteSampleError
+from dlod.errors import InvalidSampleError
 from fakes.signals import kinks, piecewise_linear, with_noise
 
 HOSE = SlopeChangeParams.hose()
@@ -172,15 +172,15 @@ def test_changes_closer_than_k_have_no_straight_windows_and_are_not_reported():
     assert [e.change_index for e in run(SlopeChangeDetector(HOSE), signal)] == [300, 380]
 
 
-@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
-def test_non_finite_sample_raises_and_leaves_the_detector_unchanged(bad):
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, 1e300, -2e15])
+def test_invalid_sample_raises_and_leaves_the_detector_unchanged(bad):
     signal, _ = L_CURVES["roof"]
     reference = run(SlopeChangeDetector(HOSE), signal)
     detector = SlopeChangeDetector(HOSE)
     events = []
     for j, x in enumerate(signal.tolist()):
         if j in (10, CHANGE, CHANGE + 50):
-            with pytest.raises(NonFiniteSampleError) as info:
+            with pytest.raises(InvalidSampleError) as info:
                 detector.update(bad)
             assert info.value.index == j
         if (event := detector.update(x)) is not None:
@@ -265,3 +265,18 @@ def test_any_single_jump_is_found_with_its_sign(k, eps, slope, jump):
     assert event.signature[1] == event.signature[2]
     assert event.signature[3] == 0
     assert event.jump == pytest.approx(jump, rel=1e-6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    samples=st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=1, max_size=300),
+    k=st.integers(2, 20),
+    eps=st.integers(1, 6),
+)
+def test_any_finite_signal_gives_well_formed_events(samples, k, eps):
+    params = SlopeChangeParams(k, eps, sigma_max=1.0, maxdev_max=6, dm_ratio_min=0.5, dm_min=1e-3)
+    for event in run(SlopeChangeDetector(params), np.array(samples)):
+        assert all(map(math.isfinite, (event.slope_before, event.slope_after, event.jump)))
+        assert math.isfinite(event.dm_ratio)
+        assert event.change_index + k + eps == event.index < len(samples)
+        assert set(event.signature) <= {-1, 0, 1}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from dlod.errors import NonFiniteSampleError
+from dlod.errors import InvalidSampleError
 
 
 class MovingAverage:
@@ -30,9 +30,9 @@ class MovingAverage:
     def update(self, x: float) -> float:
         """Add a sample and return the current mean.
 
-        :raises NonFiniteSampleError: for NaN or inf; the filter is unchanged.
+        :raises InvalidSampleError: for NaN or inf; the filter is unchanged.
         """
-        NonFiniteSampleError.check(x, self._count)
+        InvalidSampleError.check(x, self._count)
         slot = self._count % self.length
         self._sum += x - self._buffer[slot]
         self._buffer[slot] = x

@@ -37,9 +37,9 @@ extrema v1, v2, v3 of the chain (for n_min = 3, the pivot is v1):
 Limits: the estimates with n_min = 3 include the pivot, which is an extremum of the ringing only
 for a release without a jump (a cosine from the old level). For Table 1's own model, a sine from
 rest, and for a release that drops further than it rings, the centre and damping come out biased
-(the damping can even look like growth); n_min >= 4 estimates from the ringing's own extrema. An oscillation that starts in the
-direction the signal was already moving (a step up, no pause, then ringing upwards) has its first
-peak as pivot, a quarter period late.
+(the damping can even look like growth); n_min >= 4 estimates from the ringing's own extrema.
+An oscillation that starts in the direction the signal was already moving (a step up, no pause,
+then ringing upwards) has its first peak as pivot, a quarter period late.
 
 Cost: O(1) per sample; a chain keeps only its pivot and its last three extrema.
 """
@@ -52,7 +52,7 @@ from collections import deque
 from dlod.detect.events import OscillationEvent
 from dlod.detect.filters import MovingAverage
 from dlod.detect.params import OscillationParams
-from dlod.errors import NonFiniteSampleError
+from dlod.errors import InvalidSampleError
 
 SUSTAINED_RATIO = 0.05
 """|ln q| below this means sustained (damping sign 0): amplitude within ~5 % per half period."""
@@ -106,10 +106,10 @@ class OscillationDetector:
     def update(self, x: float) -> OscillationEvent | None:
         """Add sample ``x``; return the event it completes, if any.
 
-        :raises NonFiniteSampleError: for NaN or inf; the detector is unchanged.
+        :raises InvalidSampleError: for NaN or inf; the detector is unchanged.
         """
         i = self._count
-        NonFiniteSampleError.check(x, i)
+        InvalidSampleError.check(x, i)
         self._count = i + 1
         level = self._mean.update(x)
         a_min = self.params.a_min

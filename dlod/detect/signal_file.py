@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import csv
-import math
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dlod.errors import SignalFileError
+from dlod.errors import MAX_SAMPLE_MAGNITUDE, SignalFileError
 
 MAX_SIGNAL_BYTES = 1 << 30
 """Larger files are refused rather than read into memory (1 GiB is ~10^8 samples of CSV)."""
+_FINITE = f"samples must be finite and at most {MAX_SAMPLE_MAGNITUDE:g} in magnitude"
 
 
 def load_signal(path: Path | str, column: str | None = None) -> NDArray[np.float64]:
@@ -57,9 +57,9 @@ def _load_npy(path: Path, column: str | None) -> NDArray[np.float64]:
     samples: NDArray[np.float64] = array.astype(np.float64)
     if samples.size == 0:
         raise SignalFileError(path, "holds no samples")
-    bad = np.flatnonzero(~np.isfinite(samples))
+    bad = np.flatnonzero(~(np.abs(samples) <= MAX_SAMPLE_MAGNITUDE))
     if bad.size:
-        raise SignalFileError(path, f"sample {bad[0]} is {samples[bad[0]]}; samples must be finite")
+        raise SignalFileError(path, f"sample {bad[0]} is {samples[bad[0]]}; {_FINITE}")
     return samples
 
 
@@ -93,8 +93,8 @@ def _load_csv(path: Path, column: str | None) -> NDArray[np.float64]:
             raise SignalFileError(
                 path, f"{text!r} in column {name} is not a number", number
             ) from None
-        if not math.isfinite(value):
-            raise SignalFileError(path, f"column {name} is {text}; samples must be finite", number)
+        if not abs(value) <= MAX_SAMPLE_MAGNITUDE:
+            raise SignalFileError(path, f"column {name} is {text}; {_FINITE}", number)
         samples[j] = value
     return samples
 

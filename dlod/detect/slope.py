@@ -65,7 +65,7 @@ import numpy as np
 
 from dlod.detect.events import SlopeChangeEvent
 from dlod.detect.params import SlopeChangeParams
-from dlod.errors import NonFiniteSampleError
+from dlod.errors import InvalidSampleError
 
 ROUNDING_MARGIN = 1e-9
 """Deviations below this fraction of the samples' magnitude count as rounding, not noise."""
@@ -112,10 +112,10 @@ class SlopeChangeDetector:
     def update(self, x: float) -> SlopeChangeEvent | None:
         """Add sample ``x``; return the event it completes, if any.
 
-        :raises NonFiniteSampleError: for NaN or inf; the detector is unchanged.
+        :raises InvalidSampleError: for NaN or inf; the detector is unchanged.
         """
         i = self._count
-        NonFiniteSampleError.check(x, i)
+        InvalidSampleError.check(x, i)
         if i == 0:
             self._offset = x
         self._add_sample(i, x - self._offset)
