@@ -104,16 +104,18 @@ def test_errors_say_where(text, column, message):
     assert str(info.value).endswith(" " * (column + 2) + "^")
 
 
-atoms = st.one_of(
-    st.just(NoContact()),
-    st.builds(
-        ContactPattern,
+def primitives(kind: type[ContactPattern] | type[Contact]) -> st.SearchStrategy:
+    """Patterns or contacts over a few labels and bodies ("" = unnamed), so that they meet."""
+    return st.builds(
+        kind,
         st.sampled_from(DloPrimitive),
         st.sampled_from(ObstaclePrimitive),
         st.sampled_from(["", "1", "2", "top"]),
         st.sampled_from(["", "groove", "box"]),
-    ),
-)
+    )
+
+
+atoms = st.one_of(st.just(NoContact()), primitives(ContactPattern))
 expressions = st.recursive(
     atoms,
     lambda children: st.one_of(
@@ -122,16 +124,7 @@ expressions = st.recursive(
     ),
     max_leaves=8,
 )
-contact_sets = st.frozensets(
-    st.builds(
-        Contact,
-        st.sampled_from(DloPrimitive),
-        st.sampled_from(ObstaclePrimitive),
-        st.sampled_from(["", "1", "2", "top"]),
-        st.sampled_from(["", "groove", "box"]),
-    ),
-    max_size=3,
-)
+contact_sets = st.frozensets(primitives(Contact), max_size=3)
 
 
 def evaluate(expression: ContactExpression, current: frozenset[Contact]) -> bool:
