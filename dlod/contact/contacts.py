@@ -66,10 +66,9 @@ class Contact:
 
 def state_of(contacts: Collection[Contact]) -> ContactState | None:
     """The contact state of a contact set: N if empty, None for a double contact."""
-    states = {c.state for c in contacts}
-    if not states:
+    if not contacts:
         return ContactState.N
-    return states.pop() if len(states) == 1 and len(contacts) == 1 else None
+    return next(iter(contacts)).state if len(contacts) == 1 else None
 
 
 class ContactExpression(ABC):

@@ -30,7 +30,7 @@ class MovingAverage:
     def update(self, x: float) -> float:
         """Add a sample and return the current mean.
 
-        :raises InvalidSampleError: for NaN or inf; the filter is unchanged.
+        :raises InvalidSampleError: for NaN, inf or |x| > 1e15; the filter is unchanged.
         """
         InvalidSampleError.check(x, self._count)
         slot = self._count % self.length

@@ -35,7 +35,7 @@ def run_detectors(
 ) -> DetectionRun:
     """Feed every sample, in order, through the smoothing filter and both detectors.
 
-    :raises InvalidSampleError: at the first NaN or inf sample.
+    :raises InvalidSampleError: at the first NaN, inf or absurdly large sample.
     """
     average = MovingAverage(smoothing)
     slope_detector = SlopeChangeDetector(slope) if slope else None

@@ -106,7 +106,7 @@ class OscillationDetector:
     def update(self, x: float) -> OscillationEvent | None:
         """Add sample ``x``; return the event it completes, if any.
 
-        :raises InvalidSampleError: for NaN or inf; the detector is unchanged.
+        :raises InvalidSampleError: for NaN, inf or |x| > 1e15; the detector is unchanged.
         """
         i = self._count
         InvalidSampleError.check(x, i)

@@ -112,7 +112,7 @@ class SlopeChangeDetector:
     def update(self, x: float) -> SlopeChangeEvent | None:
         """Add sample ``x``; return the event it completes, if any.
 
-        :raises InvalidSampleError: for NaN or inf; the detector is unchanged.
+        :raises InvalidSampleError: for NaN, inf or |x| > 1e15; the detector is unchanged.
         """
         i = self._count
         InvalidSampleError.check(x, i)
