@@ -22,6 +22,7 @@ _SLOPE_FLAGS = {
     "dm_ratio_min": float,
     "dm_min": float,
     "jump_min": float,
+    "junction_margin": int,
 }
 _OSCILLATION_FLAGS = {"t_min": int, "a_min": float, "n_min": int, "t_max": int}
 
@@ -90,7 +91,12 @@ def _detect(args: argparse.Namespace) -> int:
     samples = load_signal(args.signal, args.column)
     for name, params in (("slope-change", config.slope), ("oscillation", config.oscillation)):
         if params is None:
-            sys.stderr.write(f"dlod detect: note: no {name} parameters, that detector is off\n")
+            _note(f"no {name} parameters, that detector is off")
+    if config.slope is not None and len(samples) <= config.slope.warm_up:
+        _note(
+            f"{len(samples)} samples: the slope-change detector reports nothing before sample "
+            f"{config.slope.warm_up} (2k + 2 eps_search + 1)"
+        )
     run = run_detectors(samples, config.slope, config.oscillation, config.smoothing)
     for event in run.events:
         sys.stdout.write(json.dumps(event.to_dict()) + "\n")
@@ -99,6 +105,10 @@ def _detect(args: argparse.Namespace) -> int:
 
         plot_run(run, args.plot, title=str(args.signal))
     return 0
+
+
+def _note(text: str) -> None:
+    sys.stderr.write(f"dlod detect: note: {text}\n")
 
 
 def _given(args: argparse.Namespace, flags: dict[str, type]) -> dict[str, Any]:

@@ -11,6 +11,7 @@ built-in exception a caller would naturally catch (``ValueError``)::
      |    +-- ConfigError            a config or parameter file is invalid (.path, .key)
      |    +-- ContactExpressionError a contact-set expression does not parse (.text, .column)
      +-- MissingExtraError           (also ImportError): an optional package is not installed
+     +-- OutputError                 a result cannot be written (.path)
 
 Later parts (drivers, control, tasks) add their branches here.
 """
@@ -89,3 +90,11 @@ class MissingExtraError(DlodError, ImportError):
     def __init__(self, feature: str, extra: str, module: str) -> None:
         self.extra = extra
         super().__init__(f"{feature} needs {module}: pip install 'dlod[{extra}]'")
+
+
+class OutputError(DlodError):
+    """A result (a plot, a file) cannot be written."""
+
+    def __init__(self, path: Path | str, message: str) -> None:
+        self.path = Path(path)
+        super().__init__(f"cannot write {self.path}: {message}")

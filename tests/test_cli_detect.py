@@ -151,10 +151,10 @@ BAD_PARAMS = [
     ("[slope\nk = 1\n", "not valid TOML", "line 1"),
     ("[slope]\npreset = 'hose'\nbogus = 1\n", "slope.bogus", "Unexpected keyword argument"),
     ("[slope]\npreset = 'rope'\n", "slope.preset", "unknown preset 'rope'"),
-    ("[slope]\npreset = 'hose'\nk = 1\n", "slope.k", "greater than or equal to 2"),
+    ("[slope]\npreset = 'hose'\nk = 1\n", "slope.k", "greater than or equal to 3"),
     ("[slope]\nk = 80\n", "slope.eps_search", "required"),
     ("[oscillation]\nt_min = 5\na_min = 'x'\nn_min = 3\n", "oscillation.a_min", "valid number"),
-    ("smoothing = 0\n", "smoothing", ">= 1"),
+    ("smoothing = 0\n", "smoothing", "from 1 to 10000"),
     ("gain = 2\n", "gain", "unknown key"),
     ("slope = 3\n", "slope", "must be a table"),
 ]

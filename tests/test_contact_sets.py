@@ -110,7 +110,7 @@ def primitives(kind: type[ContactPattern] | type[Contact]) -> st.SearchStrategy:
         kind,
         st.sampled_from(DloPrimitive),
         st.sampled_from(ObstaclePrimitive),
-        st.sampled_from(["", "1", "2", "top"]),
+        st.sampled_from(["", "1", "2", "12"]),
         st.sampled_from(["", "groove", "box"]),
     )
 

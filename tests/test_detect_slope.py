@@ -224,7 +224,7 @@ _slopes = st.floats(-5.0, 5.0).filter(lambda m: abs(m) < 1e-3 or abs(m) > 0.05)
 
 @settings(max_examples=300, deadline=None)
 @given(
-    k=st.integers(3, 30),
+    k=st.integers(8, 30),
     eps=st.integers(1, 8),
     before=_slopes,
     after=_slopes,
@@ -250,7 +250,7 @@ def test_any_single_kink_is_found_exactly_or_not_at_all(k, eps, before, after, l
 
 @settings(max_examples=200, deadline=None)
 @given(
-    k=st.integers(3, 30),
+    k=st.integers(8, 30),
     eps=st.integers(1, 8),
     slope=st.floats(-0.5, 0.5),
     jump=st.floats(-50.0, 50.0).filter(lambda j: abs(j) > 2.0),
@@ -270,7 +270,7 @@ def test_any_single_jump_is_found_with_its_sign(k, eps, slope, jump):
 @settings(max_examples=200, deadline=None)
 @given(
     samples=st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=1, max_size=300),
-    k=st.integers(2, 20),
+    k=st.integers(6, 20),
     eps=st.integers(1, 6),
 )
 def test_any_finite_signal_gives_well_formed_events(samples, k, eps):

@@ -21,7 +21,9 @@ from dlod.contact.states import ContactState, DloPrimitive, ObstaclePrimitive
 from dlod.errors import ContactExpressionError
 
 _BODY = r"[A-Za-z_][A-Za-z0-9_-]*"
-_CONTACT = re.compile(rf"(?P<dlo>[VE])/(?:(?P<body>{_BODY})\.)?(?P<kind>[VEF])(?P<label>\w*)")
+_LABEL = re.compile(r"[0-9]*")
+_BODY_NAME = re.compile(_BODY)
+_CONTACT = re.compile(rf"(?P<dlo>[VE])/(?:(?P<body>{_BODY})\.)?(?P<kind>[VEF])(?P<label>[0-9]*)\b")
 
 
 @dataclass(frozen=True, order=True, slots=True)
@@ -30,8 +32,11 @@ class Contact:
 
     dlo: DloPrimitive
     obstacle: ObstaclePrimitive
-    label: str = ""  # the primitive's label within its kind: "1" for E1; "" if unnamed
+    label: str = ""  # the primitive's number within its kind: "1" for E1; "" if unnamed
     body: str = ""  # the obstacle body it belongs to: "groove"; "" if unnamed
+
+    def __post_init__(self) -> None:
+        _check_names(self.label, self.body)
 
     @classmethod
     def parse(cls, text: str) -> Contact:
@@ -62,6 +67,13 @@ class Contact:
 
     def __str__(self) -> str:
         return f"{self.dlo.value}/{self.primitive_name}"
+
+
+def _check_names(label: str, body: str) -> None:
+    if not _LABEL.fullmatch(label):
+        raise ValueError(f"a primitive's label is a number, not {label!r}")
+    if body and not _BODY_NAME.fullmatch(body):
+        raise ValueError(f"{body!r} is not a body name (letters, digits, _ and -)")
 
 
 def state_of(contacts: Collection[Contact]) -> ContactState | None:
@@ -105,6 +117,9 @@ class ContactPattern(ContactExpression):
     obstacle: ObstaclePrimitive
     label: str = ""  # "" matches any label
     body: str = ""  # "" matches any body
+
+    def __post_init__(self) -> None:
+        _check_names(self.label, self.body)
 
     def matches(self, contacts: Collection[Contact]) -> bool:
         """True if any contact fits the pattern."""

@@ -19,6 +19,7 @@ from dlod.contact.states import ContactState
 
 Signature = tuple[int, ...]
 SIGNS = (-1, 0, 1)
+L_SIGNATURE_LENGTH = 4
 
 _NONZERO = "±1"
 _FIXED = {"0": 0, "1": 1, "+1": 1, "-1": -1}
@@ -138,11 +139,17 @@ class SignatureTable:
 
         Features that were not observed are unconstrained.
 
-        :raises ValueError: for a feature this table does not have.
+        :raises ValueError: for a feature this table does not have, or a signature that is not
+            a tuple of four signs.
         """
+        if not isinstance(current, ContactState):
+            raise TypeError(f"current must be a ContactState, not {current!r}")
         unknown = set(observed) - set(self.features)
         if unknown:
             raise ValueError(f"unknown features {sorted(unknown)}; known: {self.features}")
+        for feature, signature in observed.items():
+            if len(signature) != L_SIGNATURE_LENGTH or not set(signature) <= set(SIGNS):
+                raise ValueError(f"{feature}: {signature!r} is not an L-signature (a, b, c, d)")
         return tuple(r for r in self.rows if r.source is current and r.matches(observed))
 
     def check_paths(self, graph: TransitionGraph = PAPER_GRAPH) -> None:

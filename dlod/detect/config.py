@@ -14,7 +14,9 @@ The file (all tables optional)::
     n_min = 3
 
 Precedence, lowest first: the preset, the file, then the overrides given to
-:func:`load_detector_config` (the command line's flags).
+:func:`load_detector_config` (the command line's flags). Unless set, ``junction_margin`` follows
+the smoothing: (L + 1) // 2 for a moving average of L samples, the samples it rounds a change
+over on each side.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from typing import Any, TypeVar
 import pydantic
 from pydantic_core import ErrorDetails
 
-from dlod.detect.params import SLOPE_PRESETS, OscillationParams, SlopeChangeParams
+from dlod.detect.params import MAX_WINDOW, SLOPE_PRESETS, OscillationParams, SlopeChangeParams
 from dlod.errors import ConfigError
 
 _TOP_LEVEL = {"smoothing", "slope", "oscillation"}
@@ -61,8 +63,12 @@ def load_detector_config(
     slope = _with_preset(path, preset or file_preset) | slope | dict(slope_overrides or {})
     oscillation = _table(path, document, "oscillation") | dict(oscillation_overrides or {})
     length = smoothing if smoothing is not None else document.get("smoothing", 1)
-    if not isinstance(length, int) or isinstance(length, bool) or length < 1:
-        raise ConfigError(path, f"must be a whole number >= 1, not {length!r}", "smoothing")
+    if not isinstance(length, int) or isinstance(length, bool) or not 1 <= length <= MAX_WINDOW:
+        raise ConfigError(
+            path, f"must be a whole number from 1 to {MAX_WINDOW}, not {length!r}", "smoothing"
+        )
+    if slope:
+        slope.setdefault("junction_margin", (length + 1) // 2)
     return DetectorConfig(
         slope=_build(path, "slope", SlopeChangeParams, slope) if slope else None,
         oscillation=(
@@ -97,9 +103,11 @@ def _table(path: Path | None, document: Mapping[str, Any], name: str) -> dict[st
 def _with_preset(path: Path | None, preset: object) -> dict[str, Any]:
     if preset is None:
         return {}
-    if preset not in SLOPE_PRESETS:
+    if not isinstance(preset, str) or preset not in SLOPE_PRESETS:
         raise ConfigError(path, f"unknown preset {preset!r}; known: hose, ruler", "slope.preset")
-    return dataclasses.asdict(SLOPE_PRESETS[str(preset)]())
+    values = dataclasses.asdict(SLOPE_PRESETS[preset]())
+    del values["junction_margin"]  # follows the smoothing unless set
+    return values
 
 
 def _build(

@@ -1,8 +1,10 @@
 """Online detection of damped oscillations, P(a, b, c) (paper section 4.4, Figure 10).
 
-An online extremum search with hysteresis A_min: a running maximum becomes an extremum once
-the signal has fallen A_min below it (a minimum likewise), so consecutive extrema alternate and
-are at least A_min apart by construction.
+An online extremum search with hysteresis A_min / 2: a running maximum becomes an extremum once
+the signal has fallen A_min / 2 below it (a minimum likewise), so consecutive extrema alternate.
+Half of A_min, not A_min, so that the n_min-th extremum of a strongly damped ringing is known
+while the swing after it is still smaller than A_min; A_min itself is required between
+consecutive extrema of a chain.
 
 The paper detects an oscillation "when there are n_min consecutive extrema, each having a
 temporal distance of at least T_min and an elongational distance of at least A_min to the
@@ -11,12 +13,12 @@ starts: after a release from a steady or rising level it is the old level, which
 extremum of the ringing. Counting it makes the detection come one swing earlier, which matters
 for strongly damped DLOs. Chains are cut where a motion is not part of one oscillation:
 
-- an extremum less than T_min after the previous one, or reached by a swing longer than T_max (if
-  given), starts a new chain as its pivot;
+- an extremum less than A_min or T_min from the previous one, or reached by a swing longer than
+  T_max (if given), starts a new chain as its pivot;
 - a swing that took more than three times as long as the one after it is the slow motion before
   the oscillation (the ramp of a pressing contact that then slips off): the extremum between
   them becomes the pivot. A swing's time runs from where the signal left the previous extremum
-  (its departure: the last sample within A_min / 2 of it) to the next extremum, so a rest
+  (its departure: the last sample within A_min / 4 of it) to the next extremum, so a rest
   before the ringing does not count;
 - a chain that has had no new extremum for three times its last swing is over, and the search
   starts afresh from the current sample, so that the rest before the next ringing is its pivot.
@@ -71,9 +73,9 @@ class _Extremum:
         self.is_max = is_max
         self.value = value
         self.index = index
-        self.departure = index  # last sample within a_min / 2 of value before the next swing
+        self.departure = index  # last sample within a_min / 4 of value before the next swing
         self.level = level  # mean of the t_min samples ending at departure
-        self.confirmed_at = index  # the sample that left it by a_min
+        self.confirmed_at = index  # the sample that left it by a_min / 2
 
     def track(self, x: float, i: int, level: float, band: float) -> None:
         """Follow the signal beyond the value, or note it staying near."""
@@ -83,8 +85,8 @@ class _Extremum:
         if beyond or abs(x - self.value) <= band:
             self.departure, self.level = i, level
 
-    def left_by(self, x: float, a_min: float) -> bool:
-        return x <= self.value - a_min if self.is_max else x >= self.value + a_min
+    def left_by(self, x: float, hysteresis: float) -> bool:
+        return x <= self.value - hysteresis if self.is_max else x >= self.value + hysteresis
 
 
 class OscillationDetector:
@@ -122,9 +124,9 @@ class OscillationDetector:
             return None
         for candidate in (self._high, self._low):
             if candidate is not None:
-                candidate.track(x, i, level, a_min / 2)
+                candidate.track(x, i, level, a_min / 4)
         for candidate in (self._high, self._low):
-            if candidate is not None and candidate.left_by(x, a_min):
+            if candidate is not None and candidate.left_by(x, a_min / 2):
                 candidate.confirmed_at = i
                 # the swing away from it is the hunt for the opposite extremum
                 opposite = _Extremum(not candidate.is_max, x, i, level)
@@ -159,7 +161,8 @@ class OscillationDetector:
         previous = self._recent[-1]
         spacing = extremum.index - previous.index
         swing = extremum.index - previous.departure
-        if spacing < p.t_min or (p.t_max is not None and swing > p.t_max):
+        too_small = abs(extremum.value - previous.value) < p.a_min
+        if too_small or spacing < p.t_min or (p.t_max is not None and swing > p.t_max):
             self._start_chain(extremum)
             return None
         if self._members >= 2 and self._last_swing > SLOW_SWING * swing:

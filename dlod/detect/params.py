@@ -7,16 +7,18 @@ from typing import Annotated, Any
 from pydantic import ConfigDict, Field, model_validator
 from pydantic.dataclasses import dataclass
 
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
+
+MAX_WINDOW = 10_000
+"""Samples: 100 s at 100 Hz. Windows this long hold a few hundred kB; far longer is a typo."""
 
 MAXDEV_MAX_FIGURE_12 = 6.0
 """Our choice of ``maxdev_max`` for the Figure 12 sets (the paper does not give one).
 
 For k + 1 = 81 Gaussian residuals the largest exceeds 6 sigma in about one window in 10^7, so
-white noise does not invalidate windows, while one spike of more than about 8 sigma does. The
-paper smooths with a moving average first; that rounds a kink over a few samples, and the MSL
-that starts there deviates from it by up to about 5 sigma (moving average of 5 samples), which
-4.5 would already reject.
+white noise (and somewhat heavier-tailed sensor noise) does not invalidate windows, while one
+spike of more than about 8 sigma does. The bend at the change itself is left out of the test
+(``junction_margin``), so it does not need a looser value.
 """
 
 
@@ -36,15 +38,34 @@ class SlopeChangeParams:
     :param dm_min: smallest absolute slope change |Δm|; slopes smaller than this count as 0.
     :param jump_min: smallest level jump between the two MSLs; None means
         2 * maxdev_max * sigma_max (see :attr:`jump_threshold`).
+    :param junction_margin: samples of each MSL next to the change that IsValid leaves out
+        (dlod.detect.slope, point 4): 1 for raw signals, (L + 1) // 2 after a moving average
+        of L samples; 0 is the paper's test on all k + 1 samples.
     """
 
-    k: Annotated[int, Field(ge=2)]
-    eps_search: Annotated[int, Field(ge=1)]
+    k: Annotated[int, Field(ge=3, le=MAX_WINDOW)]
+    eps_search: Annotated[int, Field(ge=1, le=MAX_WINDOW)]
     sigma_max: Annotated[float, Field(gt=0)]
     maxdev_max: Annotated[float, Field(ge=1)]
     dm_ratio_min: Annotated[float, Field(ge=0)]
     dm_min: Annotated[float, Field(gt=0)]
     jump_min: Annotated[float | None, Field(gt=0)] = None
+    junction_margin: Annotated[int, Field(ge=0)] = 1
+
+    @model_validator(mode="after")
+    def _windows_fit(self) -> SlopeChangeParams:
+        if self.eps_search > self.k:
+            raise ValueError(f"eps_search ({self.eps_search}) is larger than k ({self.k})")
+        if self.junction_margin > self.k - 2:
+            raise ValueError(
+                f"junction_margin ({self.junction_margin}) leaves fewer than 3 samples of k + 1"
+            )
+        return self
+
+    @property
+    def warm_up(self) -> int:
+        """Samples after a reset before the first change can be reported: 2k + 2 eps + 1."""
+        return 2 * self.k + 2 * self.eps_search + 1
 
     @property
     def jump_threshold(self) -> float:
@@ -93,10 +114,10 @@ class OscillationParams:
         Without it, any slow back-and-forth motion (a roof, then a valley) also counts.
     """
 
-    t_min: Annotated[int, Field(ge=1)]
+    t_min: Annotated[int, Field(ge=1, le=MAX_WINDOW)]
     a_min: Annotated[float, Field(gt=0)]
-    n_min: Annotated[int, Field(ge=3)]
-    t_max: Annotated[int | None, Field(ge=1)] = None
+    n_min: Annotated[int, Field(ge=3, le=MAX_WINDOW)]
+    t_max: Annotated[int | None, Field(ge=1, le=MAX_WINDOW)] = None
 
     @model_validator(mode="after")
     def _t_max_not_below_t_min(self) -> OscillationParams:

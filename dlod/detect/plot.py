@@ -9,7 +9,7 @@ import numpy as np
 
 from dlod.detect.events import SlopeChangeEvent
 from dlod.detect.offline import DetectionRun
-from dlod.errors import MissingExtraError
+from dlod.errors import MissingExtraError, OutputError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -19,6 +19,7 @@ def plot_run(run: DetectionRun, path: Path, title: str = "") -> None:
     """Draw the signal with the MSLs at each L event, the MSL slope and Δm_ratio, to ``path``.
 
     :raises MissingExtraError: without matplotlib.
+    :raises OutputError: if the file cannot be written.
     """
     try:
         import matplotlib as mpl
@@ -55,8 +56,12 @@ def plot_run(run: DetectionRun, path: Path, title: str = "") -> None:
             axes.axvline(event.change_index, color="tab:red", linewidth=0.6, alpha=0.6)
         axes.grid(alpha=0.3)
     figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    try:
+        figure.savefig(path, dpi=120)
+    except (OSError, ValueError) as error:  # no such folder, no permission, unknown format
+        raise OutputError(path, str(error)) from None
+    finally:
+        plt.close(figure)
 
 
 def _draw_events(axes: Axes, run: DetectionRun) -> None:

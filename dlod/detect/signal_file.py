@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import numpy as np
@@ -12,15 +13,17 @@ from dlod.errors import MAX_SAMPLE_MAGNITUDE, SignalFileError
 
 MAX_SIGNAL_BYTES = 1 << 30
 """Larger files are refused rather than read into memory (1 GiB is ~10^8 samples of CSV)."""
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.I)
 _FINITE = f"samples must be finite and at most {MAX_SAMPLE_MAGNITUDE:g} in magnitude"
 
 
 def load_signal(path: Path | str, column: str | None = None) -> NDArray[np.float64]:
     """The samples of one column of a CSV file, or of a 1-D (or 2-D, by column) .npy array.
 
-    A CSV file may start with a header row (then ``column`` is a name or a 0-based index) and
-    may contain blank lines and ``#`` comments. Without ``column`` the file must have exactly
-    one column.
+    A CSV file may start with a header row of names only (then ``column`` is a name or a
+    0-based index; a first row with any number in it is data) and may contain blank lines,
+    ``#`` comments and a byte-order mark. Numbers are decimal (``-1.5e-3``, ``nan``, ``inf``;
+    not ``1_000``). Without ``column`` the file must have exactly one column.
 
     :raises SignalFileError: if the file cannot be read, is empty, has no such column, or holds
         a value that is not a finite number; the message names the line and column.
@@ -65,7 +68,7 @@ def _load_npy(path: Path, column: str | None) -> NDArray[np.float64]:
 
 def _load_csv(path: Path, column: str | None) -> NDArray[np.float64]:
     try:
-        with path.open(newline="", encoding="utf-8") as file:
+        with path.open(newline="", encoding="utf-8-sig") as file:
             rows = [
                 (number, row)
                 for number, row in enumerate(csv.reader(file), start=1)
@@ -77,7 +80,12 @@ def _load_csv(path: Path, column: str | None) -> NDArray[np.float64]:
         raise SignalFileError(path, f"cannot be read as CSV ({error})") from None
     if not rows:
         raise SignalFileError(path, "holds no samples")
-    header = None if all(_is_number(c) for c in rows[0][1]) else [c.strip() for c in rows[0][1]]
+    first = [c.strip() for c in rows[0][1]]
+    header = None if any(_NUMBER.fullmatch(c) for c in first) else first
+    if header is not None:
+        repeated = sorted({name for name in header if header.count(name) > 1})
+        if repeated:
+            raise SignalFileError(path, f"names the column {repeated[0]!r} twice", rows[0][0])
     data = rows[1:] if header is not None else rows
     index, name = _column(path, header, len(rows[0][1]), column)
     if not data:
@@ -87,12 +95,9 @@ def _load_csv(path: Path, column: str | None) -> NDArray[np.float64]:
         if index >= len(row):
             raise SignalFileError(path, f"has {len(row)} fields, no column {name}", number)
         text = row[index].strip()
-        try:
-            value = float(text)
-        except ValueError:
-            raise SignalFileError(
-                path, f"{text!r} in column {name} is not a number", number
-            ) from None
+        if not _NUMBER.fullmatch(text):
+            raise SignalFileError(path, f"{text!r} in column {name} is not a number", number)
+        value = float(text)
         if not abs(value) <= MAX_SAMPLE_MAGNITUDE:
             raise SignalFileError(path, f"column {name} is {text}; {_FINITE}", number)
         samples[j] = value
@@ -113,11 +118,3 @@ def _column(
     if column.isdigit() and int(column) < width:
         return int(column), repr(names[int(column)])
     raise SignalFileError(path, f"has no column {column!r}; columns: {', '.join(names)}")
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True

@@ -30,29 +30,38 @@ The paper states this for rising slopes (m > 0, Δm > 0) and leaves the other si
    zero the ratio stays at -1 for k samples, so its extremum no longer marks the change.
    |Δm| rises and falls as a tent with its peak at i0 + k in every sign case. Ties go to the
    earliest sample.
-4. **Jumps.** Two MSLs that share sample i0 cannot both be straight across a jump. For the
-   jump at the start of window i the MSL of samples i-2k-1..i-k-1 (the window just before,
-   not sharing a sample) is extrapolated one sample to i-k and compared with the MSL of i-k..i:
-   ``jump_i = b_i - (b_{i-k-1} + (k+1) m_{i-k-1})``. Between two samples a step and a kink
-   cannot be told apart: a kink at i-k-1 gives jump_i = Δm'_i (= m_i - m_{i-k-1}), one at i-k
-   gives 0, one in between a value between the two. Only the part of the step outside the
-   interval [0, Δm'_i] is a jump: ``unexplained_i``. A jump at i0 is reported at i0 + k + ε when
-   |unexplained| has its extremum at ii within ±ε, |unexplained_ii| >= jump_min and both of
-   these windows are valid.
-5. **One change per k samples.** A candidate whose change lies less than k samples after the
+4. **The junction is not tested.** A change rarely falls exactly on a sample: between two
+   samples, or rounded by a low-pass filter, it bends the signal at the junction of the two
+   MSLs. That bend is the change, not a disturbance, so IsValid leaves out the
+   ``junction_margin`` samples of each window next to the junction (default 1, the shared
+   sample; 0 is the paper's test on all k + 1 samples) and fits its own line to the rest. The
+   slopes and the jump reported come from those lines.
+5. **Jumps.** Two MSLs that share sample i0 cannot both be straight across a jump, so jumps
+   use the window just before (i-2k-1..i-k-1, not sharing a sample). Where the jump lies, both
+   windows are straight: their summed squared residuals ``fit_i = SSR_i + SSR_{i-k-1}`` have
+   their minimum there (the least-squares change point), whatever the slopes do around the
+   jump. The step between the two MSLs, ``step_i = b_i - (b_{i-k-1} + (k+1) m_{i-k-1})``,
+   says whether it is a jump: a kink between the two windows' end samples would give a step
+   between 0 and their slope difference, so only the part of the step outside that interval,
+   ``unexplained_i``, counts. A jump is reported at i0 + k + ε when fit has its minimum at ii
+   within ±ε, |unexplained_ii| >= jump_min, both windows are valid and, from the lines of
+   point 4, the step at the junction still exceeds jump_min by more than a kink inside the
+   untested samples could explain.
+6. **One change per k samples.** A candidate whose change lies less than k samples after the
    last reported one is dropped: its window before would contain that change and cannot be a
    straight line.
-6. **Noise-free signals.** A perfect line has σ = 0, so the MaxDev test allows a rounding
+7. **Noise-free signals.** A perfect line has σ = 0, so the MaxDev test allows a rounding
    margin of 1e-9 times the magnitude of the samples.
 
 Signature: a = sign(unexplained jump) (0 below jump_min), b = sign(slope before),
-c = sign(slope after) (0 below Δm_min), d = sign(Δm) (0 below Δm_min).
+c = sign(slope after) (0 below Δm_min), d = sign(Δm) (0 below Δm_min; never 0 for a slope
+change).
 
-Cost: O(1) per sample from two running sums (Σy and Σjy over the window; recomputed exactly
-once per buffer length), rings for the history and monotonic deques for the ±ε extremum
-search. IsValid, which needs every sample of a window, is evaluated only for a candidate that
-has already passed the cheap thresholds; that is O(k) with numpy, a few times per change.
-The first candidate can be checked after 2k + 2ε + 1 samples (the warm-up).
+Cost: O(1) per sample from three running sums (Σy, Σjy and Σy² over the window; recomputed
+exactly once per buffer length), rings for the history and monotonic deques for the ±ε
+extremum searches. IsValid, which needs every sample of a window, is evaluated only for a
+candidate that has already passed the cheap thresholds; that is O(k) with numpy, a few times
+per change. The first candidate can be checked after 2k + 2ε + 1 samples (the warm-up).
 """
 
 from __future__ import annotations
@@ -60,6 +69,7 @@ from __future__ import annotations
 import math
 import sys
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -69,6 +79,18 @@ from dlod.errors import InvalidSampleError
 
 ROUNDING_MARGIN = 1e-9
 """Deviations below this fraction of the samples' magnitude count as rounding, not noise."""
+
+
+@dataclass(frozen=True, slots=True)
+class _Line:
+    """A least-squares line through some samples, by its slope and its value at their centre."""
+
+    slope: float  # per sample
+    centre: float  # sample index of the centre
+    level: float  # value at the centre
+
+    def at(self, index: float) -> float:
+        return self.level + self.slope * (index - self.centre)
 
 
 class SlopeChangeDetector:
@@ -85,7 +107,6 @@ class SlopeChangeDetector:
         self._eps = eps
         self._x_mean = k / 2
         self._sxx = (k + 1) * ((k + 1) ** 2 - 1) / 12  # Σ (j - x_mean)² for j = 0..k
-        self._x_centered = np.arange(k + 1) - self._x_mean
         self._samples_len = 2 * k + eps + 2  # oldest sample a candidate needs: i - 2k - ε - 1
         self._lines_len = k + eps + 2  # oldest MSL a candidate needs: i - ε - k - 1
         self._stats_len = 2 * eps + 1  # the extremum search window
@@ -99,12 +120,15 @@ class SlopeChangeDetector:
         self._samples = [0.0] * self._samples_len
         self._sum_y = 0.0
         self._sum_jy = 0.0
+        self._sum_yy = 0.0
         self._slopes = [0.0] * self._lines_len
         self._intercepts = [0.0] * self._lines_len
+        self._residuals = [0.0] * self._lines_len  # SSR of each MSL
         self._abs_dm = [0.0] * self._stats_len
-        self._abs_jump = [0.0] * self._stats_len
+        self._abs_unexplained = [0.0] * self._stats_len
+        self._fit = [0.0] * self._stats_len
         self._dm_peaks: deque[int] = deque()
-        self._jump_peaks: deque[int] = deque()
+        self._fit_troughs: deque[int] = deque()
         self._last_change = -self._k
         self.slope: float | None = None
         self.dm_ratio: float | None = None
@@ -123,29 +147,30 @@ class SlopeChangeDetector:
         k = self._k
         if i < k:
             return None
-        m = (self._sum_jy - self._x_mean * self._sum_y) / self._sxx
-        b = self._sum_y / (k + 1) - m * self._x_mean
-        h = i % self._lines_len
-        self._slopes[h] = m
-        self._intercepts[h] = b
+        m, b = self._store_msl(i)
         self.slope = m
         if i < 2 * k:
             return None
         m_before = self._slopes[(i - k) % self._lines_len]
         dm = m - m_before
         self.dm_ratio = dm / max(abs(m_before), self.params.dm_min)
-        jump = 0.0
+        unexplained, fit = 0.0, 0.0
         if i > 2 * k:
             g = (i - k - 1) % self._lines_len
             m_left = self._slopes[g]
-            jump = _unexplained(b - (self._intercepts[g] + (k + 1) * m_left), m - m_left)
-        self._push_peak(self._dm_peaks, self._abs_dm, i, abs(dm))
-        self._push_peak(self._jump_peaks, self._abs_jump, i, abs(jump))
+            unexplained = _unexplained(b - (self._intercepts[g] + (k + 1) * m_left), m - m_left)
+            fit = self._residuals[i % self._lines_len] + self._residuals[g]
+        s = i % self._stats_len
+        self._abs_dm[s] = abs(dm)
+        self._abs_unexplained[s] = abs(unexplained)
+        self._fit[s] = fit
+        self._push(self._dm_peaks, self._abs_dm, i, larger=True)
+        self._push(self._fit_troughs, self._fit, i, larger=False)
         ii = i - self._eps
         if ii < self._first_candidate:
             return None
         is_kink = self._dm_peaks[0] == ii
-        is_jump = self._jump_peaks[0] == ii
+        is_jump = self._fit_troughs[0] == ii
         if not (is_kink or is_jump):
             return None
         return self._evaluate(i, ii, is_kink, is_jump)
@@ -157,100 +182,136 @@ class SlopeChangeDetector:
             old = samples[(i - n) % self._samples_len]
             self._sum_jy += old - self._sum_y + self._k * y
             self._sum_y += y - old
+            self._sum_yy += y * y - old * old
         else:
             self._sum_jy += i * y
             self._sum_y += y
+            self._sum_yy += y * y
         samples[i % self._samples_len] = y
         if i % self._samples_len == self._samples_len - 1 and i >= n:
-            window = self._window(i)
+            window = self._between(i - self._k, i)
             self._sum_y = float(window.sum())
             self._sum_jy = float(np.arange(n) @ window)
+            self._sum_yy = float(window @ window)
 
-    def _push_peak(self, peaks: deque[int], ring: list[float], i: int, value: float) -> None:
-        """Keep ``peaks`` the indices of decreasing |values| in the last 2ε+1 samples."""
-        ring[i % self._stats_len] = value
-        while peaks and ring[peaks[-1] % self._stats_len] < value:
-            peaks.pop()
-        peaks.append(i)
-        if peaks[0] <= i - self._stats_len:
-            peaks.popleft()
+    def _store_msl(self, i: int) -> tuple[float, float]:
+        """Slope and intercept (at x = 0) of the MSL ending at i, kept with its SSR."""
+        n = self._k + 1
+        sxy = self._sum_jy - self._x_mean * self._sum_y
+        m = sxy / self._sxx
+        b = self._sum_y / n - m * self._x_mean
+        h = i % self._lines_len
+        self._slopes[h] = m
+        self._intercepts[h] = b
+        self._residuals[h] = max(0.0, self._sum_yy - self._sum_y**2 / n - sxy * m)
+        return m, b
+
+    def _push(self, queue: deque[int], ring: list[float], i: int, larger: bool) -> None:
+        """Keep ``queue`` the indices of the running extremum over the last 2ε+1 samples."""
+        value = ring[i % self._stats_len]
+        while queue and (
+            ring[queue[-1] % self._stats_len] < value
+            if larger
+            else ring[queue[-1] % self._stats_len] > value
+        ):
+            queue.pop()
+        queue.append(i)
+        if queue[0] <= i - self._stats_len:
+            queue.popleft()
 
     def _evaluate(self, i: int, ii: int, is_kink: bool, is_jump: bool) -> SlopeChangeEvent | None:
-        """Check a candidate at ii; the MSL before is the one ending at (or just before) i0."""
+        """Check a candidate at ii: thresholds, then the two windows (points 4 and 5)."""
         change = ii - self._k
         if change - self._last_change < self._k:
             return None
-        if is_kink and self._is_slope_change(ii, change):
-            before = self._slopes[change % self._lines_len]
-        elif is_jump and self._is_jump(ii, change):
-            before = self._slopes[(change - 1) % self._lines_len]
+        after = self._slopes[ii % self._lines_len]
+        if is_kink and self._is_slope_change(self._slopes[change % self._lines_len], after):
+            event = self._confirm(i, change, before_end=change, paper_candidate=True)
+            if event is not None:
+                return event
+        if is_jump and (
+            self._abs_unexplained[ii % self._stats_len] >= self.params.jump_threshold
+            or self._is_slope_change(self._slopes[(change - 1) % self._lines_len], after)
+        ):
+            return self._confirm(i, change, before_end=change - 1, paper_candidate=False)
+        return None
+
+    def _is_slope_change(self, before: float, after: float) -> bool:
+        """The paper's thresholds, |Δm| >= Δm_min and |Δm_ratio| >= Δm_ratio_min."""
+        p = self.params
+        dm = after - before
+        return abs(dm) >= p.dm_min and abs(dm) / max(abs(before), p.dm_min) >= p.dm_ratio_min
+
+    def _confirm(
+        self, i: int, change: int, before_end: int, paper_candidate: bool
+    ) -> SlopeChangeEvent | None:
+        """The event, if both windows (less the junction margin) are straight lines.
+
+        A candidate of the paper's test is a slope change already; one from the least-squares
+        change point must show a jump or a slope change in the lines fitted here.
+        """
+        k, p = self._k, self.params
+        margin = p.junction_margin
+        before = self._valid_line(before_end - k, before_end - margin)
+        after = self._valid_line(change + margin, change + k)
+        if before is None or after is None:
+            return None
+        step = after.at(change) - before.at(change)  # the jump at the change sample
+        dm = after.slope - before.slope
+        untested = change - (before_end - margin)  # to the farthest untested sample's neighbour
+        unexplained = math.copysign(max(0.0, abs(step) - abs(dm) * untested), step)
+        a = _sign(unexplained, p.jump_threshold)
+        if paper_candidate:  # its MSLs' slope change passed Δm_min: d is that sign
+            msl = (
+                self._slopes[(change + k) % self._lines_len]
+                - self._slopes[change % self._lines_len]
+            )
+            d = 1 if msl > 0 else -1
+        elif a != 0 or self._is_slope_change(before.slope, after.slope):
+            d = _sign(dm, p.dm_min)
         else:
             return None
-        return self._event(i, change, before, self._slopes[ii % self._lines_len])
-
-    def _is_slope_change(self, ii: int, change: int) -> bool:
-        p = self.params
-        if self._abs_dm[ii % self._stats_len] < p.dm_min:
-            return False
-        before = self._slopes[change % self._lines_len]
-        ratio = (self._slopes[ii % self._lines_len] - before) / max(abs(before), p.dm_min)
-        return abs(ratio) >= p.dm_ratio_min and self._valid(ii) and self._valid(change)
-
-    def _is_jump(self, ii: int, change: int) -> bool:
-        if self._abs_jump[ii % self._stats_len] < self.params.jump_threshold:
-            return False
-        return self._valid(ii) and self._valid(change - 1)
-
-    def _event(self, i: int, change: int, before: float, after: float) -> SlopeChangeEvent:
-        k, p = self._k, self.params
-        g = (change - 1) % self._lines_len
-        m_left = self._slopes[g]
-        jump = self._intercepts[(change + k) % self._lines_len] - (
-            self._intercepts[g] + (k + 1) * m_left
-        )
-        dm = after - before
         self._last_change = change
         return SlopeChangeEvent(
             index=i,
             change_index=change,
-            signature=(
-                _sign(_unexplained(jump, after - m_left), p.jump_threshold),
-                _sign(before, p.dm_min),
-                _sign(after, p.dm_min),
-                _sign(dm, p.dm_min),
-            ),
-            slope_before=before,
-            slope_after=after,
-            dm_ratio=dm / max(abs(before), p.dm_min),
-            jump=jump,
+            signature=(a, _sign(before.slope, p.dm_min), _sign(after.slope, p.dm_min), d),
+            slope_before=before.slope,
+            slope_after=after.slope,
+            dm_ratio=dm / max(abs(before.slope), p.dm_min),
+            jump=step,
         )
 
-    def _window(self, j: int) -> np.ndarray:
-        """Samples j-k..j (relative to the offset) from the ring."""
-        n = self._k + 1
-        start = (j - self._k) % self._samples_len
-        if start + n <= self._samples_len:
-            return np.array(self._samples[start : start + n])
-        return np.array(self._samples[start:] + self._samples[: start + n - self._samples_len])
+    def _between(self, start: int, stop: int) -> np.ndarray:
+        """Samples start..stop (relative to the offset) from the ring."""
+        length = stop - start + 1
+        first = start % self._samples_len
+        if first + length <= self._samples_len:
+            return np.array(self._samples[first : first + length])
+        return np.array(self._samples[first:] + self._samples[: first + length - self._samples_len])
 
-    def _valid(self, j: int) -> bool:
-        """IsValid_j: the window j-k..j lies close enough to its MSL."""
-        y = self._window(j)
-        slope = float(self._x_centered @ y) / self._sxx
-        deviation = np.abs(y - (y.mean() + slope * self._x_centered))
+    def _valid_line(self, start: int, stop: int) -> _Line | None:
+        """IsValid for samples start..stop: their line, or None if they do not lie on one."""
+        y = self._between(start, stop)
+        x = np.arange(len(y)) - (len(y) - 1) / 2
+        slope = float(x @ y) / float(x @ x)
+        level = float(y.mean())
+        deviation = np.abs(y - (level + slope * x))
         sigma = math.sqrt(float(np.mean(deviation * deviation)))
         magnitude = abs(self._offset) + float(np.max(np.abs(y)))
         margin = max(ROUNDING_MARGIN * magnitude, sys.float_info.min)  # subnormals: all rounding
         p = self.params
-        return sigma <= p.sigma_max and float(deviation.max()) <= p.maxdev_max * sigma + margin
+        if sigma > p.sigma_max or float(deviation.max()) > p.maxdev_max * sigma + margin:
+            return None
+        return _Line(slope, (start + stop) / 2, level + self._offset)
 
 
-def _unexplained(jump: float, slope_change: float) -> float:
+def _unexplained(step: float, slope_change: float) -> float:
     """The part of a step between two samples that no kink between them explains."""
     low, high = (slope_change, 0.0) if slope_change < 0 else (0.0, slope_change)
-    if jump < low:
-        return jump - low
-    return jump - high if jump > high else 0.0
+    if step < low:
+        return step - low
+    return step - high if step > high else 0.0
 
 
 def _sign(value: float, zero_below: float) -> int:
