@@ -34,6 +34,7 @@ import numpy as np
 import ruptures as rpt
 
 from dlod.detect import (
+    MovingAverage,
     OscillationDetector,
     OscillationParams,
     SlopeChangeDetector,
@@ -85,24 +86,39 @@ def _cost(
 @dataclass
 class Case:
     signal: np.ndarray
-    changes: list[int]
+    changes: list[float]  # true change positions, between samples where they fall there
+    smoothing: int = 1  # moving average applied to the signal (the detectors get its margin)
 
 
-def _positions(rng: np.random.Generator) -> list[int]:
+def _positions(rng: np.random.Generator) -> list[float]:
+    """Four changes at least 500 samples apart, each at a random point between two samples."""
     gaps = rng.integers(500, 650, CHANGES)
-    return list(np.cumsum(gaps) + 200)
+    return [float(c) + rng.uniform(0, 1) for c in np.cumsum(gaps) + 200]
+
+
+def _slope_after(rng: np.random.Generator, before: float) -> float:
+    """A slope that differs by at least 5e-5 per sample and 75 % from the one before."""
+    while True:
+        slope = rng.uniform(-2e-4, 2e-4)
+        step = abs(slope - before)
+        if step >= 5e-5 and step >= 0.75 * abs(before):
+            return slope
 
 
 def make_kinks(rng: np.random.Generator) -> Case:
-    """Slope changes of at least 5e-5 per sample and at least 75 % of the slope before."""
     changes = _positions(rng)
     slopes = [rng.uniform(-1e-4, 1e-4)]
     while len(slopes) <= CHANGES:
-        slope = rng.uniform(-2e-4, 2e-4)
-        step = abs(slope - slopes[-1])
-        if step >= 5e-5 and step >= 0.75 * abs(slopes[-1]):
-            slopes.append(slope)
+        slopes.append(_slope_after(rng, slopes[-1]))
     return Case(kinks(LENGTH, changes, slopes, LEVEL), changes)
+
+
+def make_smoothed_kinks(rng: np.random.Generator) -> Case:
+    """Kinks seen through a 5-sample moving average, as the paper filters: 2 samples late."""
+    case = make_kinks(rng)
+    average = MovingAverage(5)
+    smoothed = np.array([average.update(x) for x in case.signal.tolist()])
+    return Case(smoothed, [c + 2 for c in case.changes], smoothing=5)
 
 
 def make_roofs(rng: np.random.Generator) -> Case:
@@ -113,23 +129,33 @@ def make_roofs(rng: np.random.Generator) -> Case:
 
 
 def make_jumps(rng: np.random.Generator) -> Case:
-    changes = _positions(rng)
-    slope = rng.uniform(-5e-5, 5e-5)
-    signal = piecewise_linear(LENGTH, 0, slope, slope, level=LEVEL)
+    """Jumps of 1 to 10 mN·m; every other one with a slope change (Table 2's V/E -> N)."""
+    changes = [float(int(c)) for c in _positions(rng)]  # the first sample after the jump
+    slopes = [rng.uniform(-1e-4, 1e-4)]
+    for j in range(CHANGES):
+        slopes.append(_slope_after(rng, slopes[-1]) if j % 2 else slopes[-1])
+    signal = kinks(LENGTH, changes, slopes, LEVEL)
     for change in changes:
-        signal[change:] += rng.uniform(1e-3, 1e-2) * rng.choice([-1, 1])
+        signal[int(change) :] += rng.uniform(1e-3, 1e-2) * rng.choice([-1, 1])
     return Case(signal, changes)
 
 
 def make_releases(rng: np.random.Generator) -> Case:
-    """A steady level that is released, alternately down and up, and rings to the new level."""
-    changes = _positions(rng)
+    """A steady level released, alternately down and up, ringing to the new level.
+
+    Every other release first jumps part of the way (20 to 60 %) and rings over the rest, as
+    when a pressed DLO slips off an edge and loses its contact force at once.
+    """
+    changes = [float(int(c)) for c in _positions(rng)]
     signal = np.full(LENGTH, LEVEL)
     level = LEVEL
     for j, change in enumerate(changes):
-        new_level = level + (-1) ** (j + 1) * rng.uniform(2e-3, 8e-3)
+        direction = (-1) ** (j + 1)
+        new_level = level + direction * rng.uniform(2e-3, 8e-3)
+        jumped = 0.0 if j % 2 == 0 else rng.uniform(0.2, 0.6)
+        start = level + jumped * (new_level - level)
         ringing = damped_release(
-            LENGTH, change, level, new_level, rng.uniform(0.01, 0.04), rng.uniform(20, 50)
+            LENGTH, int(change), start, new_level, rng.uniform(0.01, 0.04), rng.uniform(20, 50)
         )
         signal = np.where(np.arange(LENGTH) >= change, ringing, signal)
         level = new_level
@@ -138,15 +164,17 @@ def make_releases(rng: np.random.Generator) -> Case:
 
 CLASSES = {
     "kinks": make_kinks,
+    "kinks, moving average 5": make_smoothed_kinks,
     "jumps": make_jumps,
     "roofs": make_roofs,
     "damped oscillations": make_releases,
 }
 
 
-def paper(signal: np.ndarray) -> tuple[list[int], list[int]]:
+def paper(signal: np.ndarray, smoothing: int) -> tuple[list[int], list[int]]:
     """Change indices and detection indices of both online detectors."""
-    detectors = (SlopeChangeDetector(HOSE), OscillationDetector(RINGING))
+    slope = SlopeChangeParams.hose(junction_margin=(smoothing + 1) // 2)
+    detectors = (SlopeChangeDetector(slope), OscillationDetector(RINGING))
     events = [e for x in signal.tolist() for d in detectors if (e := d.update(x)) is not None]
     return [e.change_index for e in events], [e.index for e in events]
 
@@ -166,7 +194,7 @@ def ruptures_linear(signal: np.ndarray, n_changes: int) -> list[int]:
 OFFLINE = {"ruptures clinear": ruptures_clinear, "ruptures linear": ruptures_linear}
 
 
-def match(truth: list[int], predicted: list[int]) -> list[tuple[int, int]]:
+def match(truth: list[float], predicted: list[int]) -> list[tuple[float, int]]:
     """Pairs (true, predicted index in list), each prediction used once, |error| <= MARGIN."""
     free = set(range(len(predicted)))
     pairs = []
@@ -185,7 +213,7 @@ class Score:
     predicted: int = 0
     hits: int = 0
     samples: int = 0
-    delays: list[int] | None = None
+    delays: list[float] | None = None
 
     def f1(self) -> float:
         if self.hits == 0:
@@ -211,12 +239,12 @@ def quality(quick: bool) -> None:
             for seed in range(signals):
                 case = make(np.random.default_rng(seed))
                 signal = with_noise(case.signal, sigma, 1000 + seed)
-                changes, detected_at = paper(signal)
+                changes, detected_at = paper(signal, case.smoothing)
                 _add(online, case.changes, changes, detected_at)
                 for method, find in OFFLINE.items():
                     _add(offline[method], case.changes, find(signal, len(case.changes)), None)
             delays = online.delays or [0]
-            delay = f"{statistics.mean(delays):.0f} / {max(delays)}" if online.hits else "-"
+            delay = f"{statistics.mean(delays):.0f} / {max(delays):.0f}" if online.hits else "-"
             print(f"| {name} | {sigma:g} | paper (online) | {online.f1():.2f} | {delay} | "
                   f"{online.false_alarms():.1f} |")  # fmt: skip
             for method, score in offline.items():
@@ -225,7 +253,9 @@ def quality(quick: bool) -> None:
     print()
 
 
-def _add(score: Score, truth: list[int], predicted: list[int], detected: list[int] | None) -> None:
+def _add(
+    score: Score, truth: list[float], predicted: list[int], detected: list[int] | None
+) -> None:
     pairs = match(truth, predicted)
     score.true += len(truth)
     score.predicted += len(predicted)

@@ -5,6 +5,8 @@ All signals are sampled once per index; levels in the feature's unit, slopes per
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -30,15 +32,18 @@ def piecewise_linear(
     return np.where(t < 0, before, after)
 
 
-def kinks(n: int, changes: list[int], slopes: list[float], level: float = 0.0) -> Signal:
-    """A continuous polyline with slope ``slopes[j]`` after ``changes[j - 1]``."""
+def kinks(n: int, changes: Sequence[float], slopes: Sequence[float], level: float = 0.0) -> Signal:
+    """A continuous polyline through (0, level) with slope ``slopes[j]`` after ``changes[j - 1]``.
+
+    Changes may lie between samples (``300.4``), as real ones do.
+    """
     if len(slopes) != len(changes) + 1:
         raise ValueError("one slope more than changes")
-    increments = np.full(n, slopes[0], dtype=np.float64)
-    for change, slope in zip(changes, slopes[1:], strict=True):
-        increments[change + 1 :] = slope
-    increments[0] = 0.0
-    return level + np.cumsum(increments)
+    t = np.arange(n, dtype=np.float64)
+    signal = level + slopes[0] * t
+    for change, before, after in zip(changes, slopes, slopes[1:], strict=False):
+        signal += (after - before) * np.maximum(t - change, 0.0)
+    return signal
 
 
 def damped_release(

@@ -14,6 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dlod.cli import EXIT_INPUT_ERROR, main
+from dlod.detect.config import load_detector_config
+from dlod.detect.signal_file import load_signal
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "examples" / "signals" / "hose_groove_moment.csv"
@@ -104,6 +106,8 @@ BAD_SIGNALS = [
     ("cols.csv", "t,m\n0,1\n", ["Mz"], "has no column 'Mz'; columns: t, m"),
     ("cols.csv", "t,m\n0,1\n", ["7"], "has no column '7'"),
     ("binary.csv", b"\x89PNG\r\n\x1a\n\x00\xff\xfe", [], "is not a UTF-8 text (CSV) file"),
+    ("underscore.csv", "m\n1_000\n", [], "underscore.csv:2: '1_000' in column 'm' is not a number"),
+    ("twice.csv", "m,m\n1,2\n", ["m"], "twice.csv:1: names the column 'm' twice"),
     ("missing.csv", None, [], "No such file or directory"),
 ]
 
@@ -118,6 +122,45 @@ def test_bad_signal_files_give_a_located_error(tmp_path, capsys, name, content, 
     assert err.startswith("dlod detect: error: ")
     assert message in err
     assert "Traceback" not in err
+
+
+def test_a_first_row_with_a_number_is_data(tmp_path, capsys):
+    # a timestamp column makes the first row look like text; its sample must not be lost
+    rows = "".join(f"2026-12-14T10:00:{j:02d},{0.1 * j}\n" for j in range(60))
+    path = write(tmp_path, "stamped.csv", rows)
+    assert list(load_signal(path, "1")) == pytest.approx([0.1 * j for j in range(60)])
+
+
+def test_a_byte_order_mark_is_not_part_of_the_first_name(tmp_path):
+    path = write(tmp_path, "excel.csv", b"\xef\xbb\xbfmoment_nm\n0.1\n0.2\n")
+    assert list(load_signal(path, "moment_nm")) == [0.1, 0.2]
+
+
+def test_a_signal_shorter_than_the_warm_up_says_so(tmp_path, capsys):
+    path = write(tmp_path, "short.csv", "m\n" + "0.1\n" * 100)
+    status, events, err = detect(capsys, path, "--params", PARAMS)
+    assert status == 0
+    assert events == []
+    assert "100 samples: the slope-change detector reports nothing before sample 191" in err
+
+
+@pytest.mark.parametrize("target", ["missing-folder/run.png", "run.xyz"])
+def test_a_plot_that_cannot_be_written(tmp_path, capsys, target):
+    status, events, err = detect(
+        capsys, EXAMPLE, "--column", "1", "--params", PARAMS, "--plot", tmp_path / target
+    )
+    assert status == EXIT_INPUT_ERROR
+    assert len(events) == 3  # the results came out before the plot failed
+    assert "cannot write" in err
+
+
+@pytest.mark.parametrize(
+    ("smoothing", "flags", "margin"), [(None, {}, 1), (5, {}, 3), (9, {"junction_margin": 2}, 2)]
+)
+def test_smoothing_sets_the_junction_margin_unless_given(smoothing, flags, margin):
+    slope = load_detector_config(PARAMS, flags, smoothing=smoothing).slope
+    assert slope is not None
+    assert slope.junction_margin == margin
 
 
 def test_absurd_samples_are_refused(tmp_path, capsys):
@@ -151,6 +194,9 @@ BAD_PARAMS = [
     ("[slope\nk = 1\n", "not valid TOML", "line 1"),
     ("[slope]\npreset = 'hose'\nbogus = 1\n", "slope.bogus", "Unexpected keyword argument"),
     ("[slope]\npreset = 'rope'\n", "slope.preset", "unknown preset 'rope'"),
+    ("[slope]\npreset = ['hose']\n", "slope.preset", "unknown preset ['hose']"),
+    ("[slope]\npreset = 'hose'\nk = '80'\n", "slope.k", "valid integer"),
+    ("[slope]\npreset = 'hose'\nk = 99999999999\n", "slope.k", "less than or equal to 10000"),
     ("[slope]\npreset = 'hose'\nk = 1\n", "slope.k", "greater than or equal to 3"),
     ("[slope]\nk = 80\n", "slope.eps_search", "required"),
     ("[oscillation]\nt_min = 5\na_min = 'x'\nn_min = 3\n", "oscillation.a_min", "valid number"),

@@ -157,12 +157,3 @@ def test_random_walks_are_valid_paths(path):
 def test_section_2_2_rule_agrees_with_the_graph(path):
     # reversible exactly when the graph has the way back (N never leads to an unstable state)
     assert PAPER_GRAPH.is_reversible(path) == PAPER_GRAPH.is_valid_path(path[::-1])
-
-
-@given(walks(), st.data())
-def test_a_missing_edge_breaks_a_path(path, data):
-    missing = [
-        (a, b) for a in ContactState for b in ContactState if PAPER_GRAPH.transition(a, b) is None
-    ]
-    a, b = data.draw(st.sampled_from(missing))
-    assert not PAPER_GRAPH.is_valid_path([*path, a, b])

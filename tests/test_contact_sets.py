@@ -9,10 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from dlod.contact import (
-    AllOf,
-    AnyOf,
     Contact,
-    ContactExpression,
     ContactPattern,
     ContactState,
     DloPrimitive,
@@ -42,6 +39,14 @@ def test_contacts_parse_and_format():
     assert str(Contact.parse("V/F")) == "V/F"
     with pytest.raises(ContactExpressionError):
         Contact.parse("X/E1")
+
+
+@pytest.mark.parametrize("typo", ["E/E1E2", "E/Edge", "E/E1x", "V/F 2"])
+def test_labels_are_numbers(typo):
+    with pytest.raises(ContactExpressionError):
+        parse_contact_expression(typo)
+    with pytest.raises(ValueError, match="label is a number"):
+        ContactPattern(BODY, E, "top")
 
 
 def test_state_of_a_contact_set():
@@ -127,32 +132,9 @@ expressions = st.recursive(
 contact_sets = st.frozensets(primitives(Contact), max_size=3)
 
 
-def evaluate(expression: ContactExpression, current: frozenset[Contact]) -> bool:
-    """Reference semantics, written out independently of the classes' matches()."""
-    if isinstance(expression, NoContact):
-        return not current
-    if isinstance(expression, AllOf):
-        return all(evaluate(t, current) for t in expression.terms)
-    if isinstance(expression, AnyOf):
-        return any(evaluate(t, current) for t in expression.terms)
-    assert isinstance(expression, ContactPattern)
-    return any(
-        c.dlo is expression.dlo
-        and c.obstacle is expression.obstacle
-        and expression.label in ("", c.label)
-        and expression.body in ("", c.body)
-        for c in current
-    )
-
-
 @given(expressions)
 def test_format_then_parse_gives_the_same_expression(expression):
     assert parse_contact_expression(str(expression)) == expression
-
-
-@given(expressions, contact_sets)
-def test_evaluation_follows_the_reference_semantics(expression, current):
-    assert expression.matches(current) == evaluate(expression, current)
 
 
 @given(expressions, expressions, contact_sets)

@@ -79,6 +79,17 @@ def test_inconsistent_observations_leave_no_transition():
     assert TABLE_2.consistent(S.V_F, {"u": (0, 0, 0, 0), "p": (0, 1, 1, 1)}) == ()
 
 
+@pytest.mark.parametrize("bad", [(0, 1, 0), (0, 1, 0, 2), (0, 1, 0, -1, 0)])
+def test_a_malformed_signature_is_an_error_not_no_match(bad):
+    with pytest.raises(ValueError, match="not an L-signature"):
+        TABLE_2.consistent(S.N, {"p": bad})
+
+
+def test_the_state_must_be_a_contact_state():
+    with pytest.raises(TypeError, match="ContactState"):
+        TABLE_2.consistent("N", {})  # type: ignore[arg-type]
+
+
 def test_unknown_features_are_an_error():
     with pytest.raises(ValueError, match="unknown features"):
         TABLE_2.consistent(S.N, {"force": (0, 0, 1, 1)})

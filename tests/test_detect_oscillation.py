@@ -56,6 +56,28 @@ def test_table_1_model_from_rest(sigma):
     assert event.amplitude > 0
 
 
+@pytest.mark.parametrize("sigma", [0.0, NOISE])
+def test_a_strongly_damped_release(sigma):
+    # extrema 0.300, 0.288, 0.2904: three, each a_min from the one before; the swing after
+    # the third is smaller than a_min
+    release = damped_release(N, CHANGE, 0.3, 0.29, damping=0.08, period=40)
+    (event,) = run(OscillationDetector(PARAMS), with_noise(release, sigma, 3))
+    assert event.signature == (-1, -1, 1)
+    assert abs(event.change_index - CHANGE) <= 1
+    assert event.damping == pytest.approx(0.08, rel=0.1)
+    assert event.level_after == pytest.approx(0.29, abs=1e-4)
+
+
+def test_a_drop_that_rings_less_than_it_drops_needs_n_min_4_for_its_estimates():
+    drop = np.where(np.arange(N) < CHANGE, 0.33, damped_release(N, CHANGE, 0.303, 0.3, 0.03, 25))
+    (event,) = run(OscillationDetector(OscillationParams(5, 1e-3, 4)), drop)
+    assert event.change_index == pytest.approx(CHANGE, abs=1)
+    assert event.level_before == pytest.approx(0.33)
+    assert event.level_after == pytest.approx(0.3, abs=1e-4)
+    assert event.damping == pytest.approx(0.03, rel=0.1)
+    assert event.amplitude == pytest.approx(-2.3e-3, rel=0.1)  # ringing, not the drop
+
+
 def test_table_1_model_is_found_one_swing_earlier_with_n_min_3():
     (early,) = run(OscillationDetector(PARAMS), SINE)
     (late,) = run(OscillationDetector(OscillationParams(8, 1e-3, 4)), SINE)

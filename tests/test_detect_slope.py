@@ -11,7 +11,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from dlod.detect import SlopeChangeDetector, SlopeChangeEvent, SlopeChangeParams
+from dlod.detect import MovingAverage, SlopeChangeDetector, SlopeChangeEvent, SlopeChangeParams
 from dlod.errors import InvalidSampleError
 from fakes.signals import kinks, piecewise_linear, with_noise
 
@@ -110,6 +110,77 @@ def test_curve_class_with_noise(name, seed):
     assert event.signature == signature
     assert abs(event.change_index - CHANGE) <= 2
     assert event.index == event.change_index + HOSE.k + HOSE.eps_search
+
+
+@pytest.mark.parametrize("sigma", [0.0, NOISE / 2, NOISE])
+@pytest.mark.parametrize("where", [0.25, 0.5, 0.75])
+def test_kinks_between_samples(sigma, where):
+    # the two MSLs then cannot both be straight up to their shared sample
+    signal = kinks(N, [CHANGE + where], [1e-4, 3e-4], level=0.3)
+    for seed in SEEDS:
+        (event,) = run(SlopeChangeDetector(HOSE), with_noise(signal, sigma, seed))
+        assert event.signature == (0, 1, 1, 1)
+        assert abs(event.change_index - (CHANGE + where)) <= 1
+        assert event.slope_after == pytest.approx(3e-4, rel=0.05)
+
+
+@pytest.mark.parametrize("sigma", [0.0, NOISE])
+@pytest.mark.parametrize("steep", [1e-3, 1e-2])
+def test_steep_slope_changes(sigma, steep):
+    signal = kinks(N, [CHANGE + 0.5], [0.0, steep], level=0.3)
+    (event,) = run(SlopeChangeDetector(HOSE), with_noise(signal, sigma, 1))
+    assert event.signature == (0, 0, 1, 1)
+    assert event.slope_after == pytest.approx(steep, rel=1e-3)
+
+
+def smoothed(signal: np.ndarray, length: int) -> np.ndarray:
+    average = MovingAverage(length)
+    return np.array([average.update(x) for x in signal.tolist()])
+
+
+@pytest.mark.parametrize("length", [2, 3, 5, 9])
+@pytest.mark.parametrize(
+    ("curve", "signature"),
+    [
+        (kinks(N, [CHANGE + 0.3], [1e-4, -1e-4], level=0.3), (0, 1, -1, -1)),
+        (piecewise_linear(N, CHANGE, 0.0, 0.0, jump=5e-3, level=0.3), (1, 0, 0, 0)),
+        (piecewise_linear(N, CHANGE, 2e-4, 0.0, jump=-5e-3, level=0.3), (-1, 1, 0, -1)),
+    ],
+    ids=["roof", "jump", "jump and slope to zero"],
+)
+def test_after_a_moving_average(length, curve, signature):
+    # the filter rounds the change over `length` samples and delays it by (length - 1) / 2
+    params = SlopeChangeParams.hose(junction_margin=(length + 1) // 2)
+    for seed in SEEDS:
+        (event,) = run(
+            SlopeChangeDetector(params), smoothed(with_noise(curve, NOISE, seed), length)
+        )
+        assert event.signature == signature
+        assert abs(event.change_index - (CHANGE + (length - 1) / 2)) <= 1.5
+
+
+@pytest.mark.parametrize(
+    ("before", "after"), [(0.0, 2e-4), (2e-4, 0.0), (2e-4, -2e-4), (1e-4, 3e-4)]
+)
+@pytest.mark.parametrize("jump", [-5e-3, -2e-3, 2e-3, 5e-3, 2e-2])
+def test_jumps_with_a_slope_change(before, after, jump):
+    # Table 2's V/E -> N and E/V -> N rows: a jump, and the slope changes too
+    signal = piecewise_linear(N, CHANGE, before, after, jump=jump, level=0.3)
+    for sigma in (0.0, NOISE):
+        (event,) = run(SlopeChangeDetector(HOSE), with_noise(signal, sigma, 2))
+        assert event.change_index == CHANGE
+        assert event.signature[0] == (1 if jump > 0 else -1)
+        assert event.jump == pytest.approx(jump, rel=0.02)
+        assert event.signature[3] == (1 if after > before else -1)
+
+
+@pytest.mark.parametrize("jump", [-2e-4, 1e-4, 4e-4])
+def test_a_step_too_small_to_tell_from_a_kink_is_a_slope_change(jump):
+    # below jump_min plus the slope change over the untested samples: reported with a = 0
+    signal = piecewise_linear(N, CHANGE, 2e-4, -2e-4, jump=jump, level=0.3)
+    (event,) = run(SlopeChangeDetector(HOSE), signal)
+    assert event.signature == (0, 1, -1, -1)
+    assert abs(event.change_index - CHANGE) <= 1
 
 
 def test_jump_size_is_estimated():
@@ -230,7 +301,7 @@ _slopes = st.floats(-5.0, 5.0).filter(lambda m: abs(m) < 1e-3 or abs(m) > 0.05)
     after=_slopes,
     level=st.floats(-100.0, 100.0),
 )
-def test_any_single_kink_is_found_exactly_or_not_at_all(k, eps, before, after, level):
+def test_any_single_kink_on_a_sample_is_found_exactly_or_not_at_all(k, eps, before, after, level):
     params = SlopeChangeParams(k, eps, 1e-7, 4.5, dm_ratio_min=0.5, dm_min=0.01, jump_min=1.0)
     dm = after - before
     ratio = abs(dm) / max(abs(before), 0.01)
@@ -280,3 +351,23 @@ def test_any_finite_signal_gives_well_formed_events(samples, k, eps):
         assert math.isfinite(event.dm_ratio)
         assert event.change_index + k + eps == event.index < len(samples)
         assert set(event.signature) <= {-1, 0, 1}
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    k=st.integers(8, 40),
+    eps=st.integers(1, 8),
+    where=st.floats(0.0, 1.0),
+    before=st.floats(-1e-3, 1e-3),
+    step=st.floats(3e-5, 1e-2),
+    sign=st.sampled_from([-1, 1]),
+)
+def test_any_kink_between_samples_is_found(k, eps, where, before, step, sign):
+    params = SlopeChangeParams(k, eps, 1e-5, 6, dm_ratio_min=0.5, dm_min=2e-5)
+    after = before + sign * (step + abs(before))  # passes dm_min and dm_ratio_min
+    change = 3 * k + eps + where
+    signal = kinks(6 * k + 3 * eps, [change], [before, after], level=0.3)
+    (event,) = run(SlopeChangeDetector(params), signal)
+    assert abs(event.change_index - change) <= 1
+    assert event.signature[0] == 0
+    assert event.signature[3] == sign

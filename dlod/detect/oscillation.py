@@ -15,13 +15,16 @@ for strongly damped DLOs. Chains are cut where a motion is not part of one oscil
 
 - an extremum less than A_min or T_min from the previous one, or reached by a swing longer than
   T_max (if given), starts a new chain as its pivot;
-- a swing that took more than three times as long as the one after it is the slow motion before
-  the oscillation (the ramp of a pressing contact that then slips off): the extremum between
-  them becomes the pivot. A swing's time runs from where the signal left the previous extremum
-  (its departure: the last sample within A_min / 4 of it) to the next extremum, so a rest
-  before the ringing does not count;
-- a chain that has had no new extremum for three times its last swing is over, and the search
-  starts afresh from the current sample, so that the rest before the next ringing is its pivot.
+- two consecutive swings whose times differ by more than a factor three are not of one
+  oscillation: a slow one before a fast one is the motion before the ringing (the ramp of a
+  pressing contact that then slips off), a fast one before a slow one is a jump before a ramp.
+  The extremum between them becomes the pivot. A swing's time runs from where the signal left
+  the previous extremum (its departure: the last sample within A_min / 4 of it) to the next
+  extremum, so a rest before the ringing does not count;
+- after three times the latest swing of a chain (at least T_min) without a new extremum while
+  the signal rests (the pending extremum has not moved for as long either), the chain is over
+  and the search starts afresh from the current sample, so that the rest before the next ringing
+  is its pivot. A signal that keeps moving (a ramp, a slow swing) is followed as before.
 
 One event per chain, when it reaches n_min extrema. Estimates from the pivot and the last three
 extrema v1, v2, v3 of the chain (for n_min = 3, the pivot is v1):
@@ -59,9 +62,10 @@ from dlod.errors import InvalidSampleError
 SUSTAINED_RATIO = 0.05
 """|ln q| below this means sustained (damping sign 0): amplitude within ~5 % per half period."""
 SLOW_SWING = 3
-"""A swing this many times longer than the next is not part of the same oscillation."""
+"""Swings of one oscillation take similar times: within this factor of the one before."""
 QUIET_SWINGS = 3
-"""A chain without a new extremum for this many times its last swing is over."""
+"""After this many times the latest swing of a chain (at least T_min) without an extremum, the
+search starts afresh."""
 
 
 class _Extremum:
@@ -103,6 +107,8 @@ class OscillationDetector:
         self._mean.reset()
         self._high: _Extremum | None = None  # candidates for the next extremum
         self._low: _Extremum | None = None
+        self._swing_time = 0  # samples the latest swing of a chain took, kept across chains
+        self._checked_at = 0  # the latest confirmation or quiet spell
         self._end_chain()
 
     def update(self, x: float) -> OscillationEvent | None:
@@ -115,9 +121,8 @@ class OscillationDetector:
         self._count = i + 1
         level = self._mean.update(x)
         a_min = self.params.a_min
-        if self._chain_is_quiet(i):
-            self._end_chain()
-            self._high = self._low = None
+        if self._is_quiet(i):
+            self._quiet_spell(i)
         if self._high is None and self._low is None:  # the search starts here, either way
             self._high = _Extremum(True, x, i, level)
             self._low = _Extremum(False, x, i, level)
@@ -127,17 +132,27 @@ class OscillationDetector:
                 candidate.track(x, i, level, a_min / 4)
         for candidate in (self._high, self._low):
             if candidate is not None and candidate.left_by(x, a_min / 2):
-                candidate.confirmed_at = i
+                candidate.confirmed_at = self._checked_at = i
                 # the swing away from it is the hunt for the opposite extremum
                 opposite = _Extremum(not candidate.is_max, x, i, level)
                 self._high, self._low = (None, opposite) if candidate.is_max else (opposite, None)
                 return self._add(candidate, i)
         return None
 
-    def _chain_is_quiet(self, i: int) -> bool:
-        if self._members < 2:
-            return False
-        return i - self._recent[-1].confirmed_at > QUIET_SWINGS * self._last_swing
+    def _quiet_limit(self) -> int:
+        return QUIET_SWINGS * max(self._swing_time, self.params.t_min)
+
+    def _is_quiet(self, i: int) -> bool:
+        return self._swing_time > 0 and i - self._checked_at > self._quiet_limit()
+
+    def _quiet_spell(self, i: int) -> None:
+        """No extremum for a while. Resting: the chain is over and the search starts afresh."""
+        limit = self._quiet_limit()
+        self._checked_at = i
+        pending = self._high if self._low is None else self._low if self._high is None else None
+        if pending is not None and i - pending.index > limit:  # not following a slow swing
+            self._end_chain()
+            self._high = self._low = None
 
     def _end_chain(self) -> None:
         self._pivot: _Extremum | None = None  # the first extremum of the chain
@@ -165,13 +180,15 @@ class OscillationDetector:
         if too_small or spacing < p.t_min or (p.t_max is not None and swing > p.t_max):
             self._start_chain(extremum)
             return None
-        if self._members >= 2 and self._last_swing > SLOW_SWING * swing:
-            self._start_chain(previous)
+        if self._members >= 2 and (
+            self._last_swing > SLOW_SWING * swing or swing > SLOW_SWING * self._last_swing
+        ):
+            self._start_chain(previous)  # the two swings are not of one oscillation
         self._recent.append(extremum)
         self._members += 1
         if self._members > 2:
             self._later_spacing += spacing
-        self._last_swing = swing
+        self._last_swing = self._swing_time = swing
         if self._members < p.n_min or self._reported or self._pivot is None:
             return None
         self._reported = True
