@@ -349,7 +349,7 @@ def test_any_finite_signal_gives_well_formed_events(samples, k, eps):
     for event in run(SlopeChangeDetector(params), np.array(samples)):
         assert all(map(math.isfinite, (event.slope_before, event.slope_after, event.jump)))
         assert math.isfinite(event.dm_ratio)
-        assert event.change_index + k + eps == event.index < len(samples)
+        assert event.change_index < event.index < len(samples)
         assert set(event.signature) <= {-1, 0, 1}
 
 

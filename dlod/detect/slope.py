@@ -40,13 +40,15 @@ The paper states this for rising slopes (m > 0, Δm > 0) and leaves the other si
    use the window just before (i-2k-1..i-k-1, not sharing a sample). Where the jump lies, both
    windows are straight: their summed squared residuals ``fit_i = SSR_i + SSR_{i-k-1}`` have
    their minimum there (the least-squares change point), whatever the slopes do around the
-   jump. The step between the two MSLs, ``step_i = b_i - (b_{i-k-1} + (k+1) m_{i-k-1})``,
-   says whether it is a jump: a kink between the two windows' end samples would give a step
-   between 0 and their slope difference, so only the part of the step outside that interval,
-   ``unexplained_i``, counts. A jump is reported at i0 + k + ε when fit has its minimum at ii
-   within ±ε, |unexplained_ii| >= jump_min, both windows are valid and, from the lines of
-   point 4, the step at the junction still exceeds jump_min by more than a kink inside the
-   untested samples could explain.
+   jump, while the extremum of |Δm| does not mark a jump. The step between the two MSLs,
+   ``step_i = b_i - (b_{i-k-1} + (k+1) m_{i-k-1})``, says whether it is a jump: a kink between
+   the two windows' end samples would give a step between 0 and their slope difference, so only
+   the part outside that interval, ``unexplained_i``, counts. A candidate is ii where fit has its
+   minimum within ±ε and either |unexplained_ii| >= jump_min or the MSLs' slope change passes
+   the paper's thresholds. It is reported at i0 + k + ε if both windows are valid and the lines
+   of point 4 show a jump (a step at i0 larger than jump_min plus what a kink inside the
+   untested samples could explain: |Δm| (junction_margin + 1)) or a slope change passing the
+   thresholds. A smaller step is reported as a slope change with a = 0.
 6. **One change per k samples.** A candidate whose change lies less than k samples after the
    last reported one is dropped: its window before would contain that change and cannot be a
    straight line.
