@@ -17,8 +17,8 @@ Prints three tables; bench/README.md records a run.
    the true number of changes (an oracle the online detector is not given). A breakpoint b is
    the first sample of the new segment; the clinear model pins its kink at b - 1, which is what
    is scored for it.
-3. The largest jump a kink can fake through two valid windows (see
-   SlopeChangeParams.jump_threshold), for maxdev_max = 6.
+3. The largest jump a kink between samples can fake through two valid windows (see
+   SlopeChangeParams.jump_threshold), for maxdev_max = 6 and junction margins 0, 1 and 3.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from dlod.detect import (
     SlopeChangeDetector,
     SlopeChangeParams,
 )
-from fakes.signals import damped_release, kinks, piecewise_linear, with_noise
+from fakes.signals import damped_release, kinks, with_noise
 
 HOSE = SlopeChangeParams.hose()
 RINGING = OscillationParams(t_min=5, a_min=1e-3, n_min=3, t_max=60)
@@ -266,37 +266,44 @@ def _add(
 
 
 def apparent_jumps() -> None:
-    print("## Largest unexplained jump of a noise-free kink seen through two valid windows\n")
-    print("| k | worst jump / sigma_max | where (samples after the kink) |")
-    print("|---|---|---|")
+    print("## Largest jump a noise-free kink fakes through two valid windows\n")
+    print("| k | junction_margin | worst jump / sigma_max | where (samples after the kink) |")
+    print("|---|---|---|---|")
     for k in (20, 80, 800):
-        worst, where = _worst_apparent_jump(k, maxdev_max=6.0)
-        print(f"| {k} | {worst:.2f} | {where} |")
+        for margin in (0, 1, 3):
+            worst, where = _worst_apparent_jump(k, margin, maxdev_max=6.0)
+            print(f"| {k} | {margin} | {worst:.2f} | {where} |")
     print()
 
 
-def _worst_apparent_jump(k: int, maxdev_max: float) -> tuple[float, int]:
-    """Scale-free: a unit kink; a window pair counts if each passes the MaxDev test."""
+def _worst_apparent_jump(k: int, margin: int, maxdev_max: float) -> tuple[float, int]:
+    """What the jump test of SlopeChangeDetector sees, for every junction near a unit kink.
+
+    Scale-free: a window pair counts if both pass the MaxDev test (sigma_max is then the larger
+    RMS deviation); the jump is the step of the two fitted lines at the junction c beyond
+    |Δm| (margin + 1), as in SlopeChangeDetector._confirm.
+    """
     kink = 4 * k
-    f = piecewise_linear(8 * k, kink, 0.0, 1.0)
+    f = kinks(8 * k, [kink + 0.5], [0.0, 1.0])
     worst, where = 0.0, 0
-    for i in range(kink - k, kink + 3 * k):
-        left, right = _fit(f[i - 2 * k - 1 : i - k]), _fit(f[i - k : i + 1])
+    for c in range(kink - 2 * k, kink + 2 * k):
+        left = _fit(f, c - 1 - k, c - 1 - margin)
+        right = _fit(f, c + margin, c + k)
         sigma = max(left[2], right[2])
         if sigma < 1e-12 or left[3] > maxdev_max * left[2] or right[3] > maxdev_max * right[2]:
             continue
-        step = right[1] - (left[1] + (k + 1) * left[0])
-        low, high = sorted((0.0, right[0] - left[0]))
-        unexplained = max(low - step, step - high, 0.0)
+        step = (right[1] + right[0] * c) - (left[1] + left[0] * c)
+        unexplained = max(0.0, abs(step) - abs(right[0] - left[0]) * (margin + 1))
         if unexplained / sigma > worst:
-            worst, where = unexplained / sigma, i - kink
+            worst, where = unexplained / sigma, c - kink
     return worst, where
 
 
-def _fit(window: np.ndarray) -> tuple[float, float, float, float]:
-    x = np.arange(len(window))
-    slope, intercept = np.polyfit(x, window, 1)
-    residual = window - (slope * x + intercept)
+def _fit(f: np.ndarray, start: int, stop: int) -> tuple[float, float, float, float]:
+    """Slope, intercept at index 0, RMS and largest deviation of f[start..stop]."""
+    x = np.arange(start, stop + 1)
+    slope, intercept = np.polyfit(x, f[start : stop + 1], 1)
+    residual = f[start : stop + 1] - (slope * x + intercept)
     return slope, intercept, float(np.sqrt(np.mean(residual**2))), float(np.abs(residual).max())
 
 
