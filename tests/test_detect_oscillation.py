@@ -121,6 +121,48 @@ def test_swings_slower_than_t_max_are_not_an_oscillation():
     assert run(OscillationDetector(OscillationParams(8, 1e-3, 3, t_max=60)), slow) == []
 
 
+@pytest.mark.parametrize("direction", [-1, 1])
+def test_a_second_release_after_a_short_rest_has_its_own_pivot(direction):
+    # the first ringing has decayed 2.5 s later; the second starts from the rest, either way
+    gap = 250
+    signal = damped_release(2000, 400, 0.3, 0.295, 0.02, 40) + damped_release(
+        2000, 400 + gap, 0.0, direction * 5e-3, 0.02, 40
+    )
+    first, second = run(OscillationDetector(PARAMS), with_noise(signal, NOISE, 0))
+    assert first.change_index == pytest.approx(400, abs=2)
+    assert second.change_index == pytest.approx(400 + gap, abs=3)
+    assert second.signature == (direction, direction, 1)
+    assert second.level_before == pytest.approx(0.295, abs=2e-4)
+
+
+@pytest.mark.parametrize(
+    ("params", "vibration"),
+    [
+        (PARAMS, 5e-4 * np.sin(2 * np.pi * np.arange(100_000) / 40)),  # peak-to-peak = a_min
+        (
+            OscillationParams(5, 1e-3, 3, t_max=60),
+            3e-3 * np.sin(2 * np.pi * np.arange(100_000) / 140),  # swings of about t_max
+        ),
+    ],
+    ids=["near a_min", "near t_max"],
+)
+def test_a_steady_vibration_is_one_event_however_long(params, vibration):
+    events = run(OscillationDetector(params), with_noise(0.3 + vibration, NOISE, 1))
+    assert len(events) <= 1
+
+
+def test_noise_well_below_a_min_is_no_oscillation():
+    noise = with_noise(np.full(100_000, 0.3), PARAMS.a_min / 10, 4)
+    assert run(OscillationDetector(PARAMS), noise) == []
+
+
+def test_ringing_while_the_robot_keeps_pushing_is_found():
+    # the centre moves: the estimates are biased (see the module), the event is not
+    signal = damped_release(3000, 400, 0.3, 0.295, 0.02, 40) + 1e-4 * np.arange(3000)
+    (event, *_) = run(OscillationDetector(PARAMS), with_noise(signal, NOISE, 1))
+    assert event.change_index == pytest.approx(400, abs=3)
+
+
 def test_each_release_is_reported_once():
     # press, slip off, press again, slip off again
     twice = np.concatenate([RELEASE, RELEASE])

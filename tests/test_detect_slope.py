@@ -283,11 +283,32 @@ def test_memory_stays_bounded():
 
 
 def test_long_runs_do_not_drift():
-    # 10^5 samples at a large offset: the running sums are resynchronised, slopes stay exact.
-    detector = SlopeChangeDetector(figure_8_params())
-    for j in range(100_000):
-        detector.update(1000.0 + 0.5 * j)
-    assert detector.slope == pytest.approx(0.5, rel=1e-12)
+    # 3 * 10^5 noisy samples wandering far from the first one: the running sums would drift by
+    # about 1e-9 relative without their exact recomputation once per buffer length
+    signal = with_noise(piecewise_linear(300_000, 0, 1e-4, 1e-4, level=0.3), NOISE, 9)
+    detector = SlopeChangeDetector(HOSE)
+    run(detector, signal)
+    window = signal[-HOSE.k - 1 :]
+    exact = np.polyfit(np.arange(HOSE.k + 1), window, 1)[0]
+    assert detector.slope == pytest.approx(exact, rel=1e-10)
+
+
+@pytest.mark.parametrize("margin", [0, 1, 2])
+@pytest.mark.parametrize("width", [1, 2])
+@pytest.mark.parametrize("where", [700, 701, 740])
+def test_a_spike_on_a_straight_line_is_no_change(margin, width, where):
+    # a sensor glitch, also right on the shared sample of the two MSLs (700 + k)
+    line = with_noise(piecewise_linear(1500, 0, 5e-5, 5e-5, level=0.3), NOISE, 1)
+    line[where : where + width] += 0.02
+    params = SlopeChangeParams.hose(junction_margin=margin)
+    assert run(SlopeChangeDetector(params), line) == []
+
+
+def test_a_spike_after_a_moving_average_is_no_change():
+    line = with_noise(np.full(1500, 0.3), NOISE, 2)
+    line[700] += 0.05
+    params = SlopeChangeParams.hose(junction_margin=3)
+    assert run(SlopeChangeDetector(params), smoothed(line, 5)) == []
 
 
 _slopes = st.floats(-5.0, 5.0).filter(lambda m: abs(m) < 1e-3 or abs(m) > 0.05)

@@ -23,11 +23,17 @@ for strongly damped DLOs. Chains are cut where a motion is not part of one oscil
   extremum, so a rest before the ringing does not count;
 - after three times the latest swing of a chain (at least T_min) without a new extremum while
   the signal rests (the pending extremum has not moved for as long either), the chain is over
-  and the search starts afresh from the current sample, so that the rest before the next ringing
-  is its pivot. A signal that keeps moving (a ramp, a slow swing) is followed as before.
+  and the search starts afresh from the current sample (a quiet spell), so that the rest before
+  the next ringing is its pivot. A signal that keeps moving (a ramp, a slow swing) is followed as
+  before.
 
-One event per chain, when it reaches n_min extrema. Estimates from the pivot and the last three
-extrema v1, v2, v3 of the chain (for n_min = 3, the pivot is v1):
+One event per episode: when a chain reaches n_min extrema, unless this episode has had its
+event. An episode ends at a quiet spell or at a swing of another time scale (more than three
+times longer or shorter than the latest swing of a chain); chains cut by A_min, T_min or T_max
+alone are the same episode, so a steady vibration near those limits is reported once.
+
+Estimates from the pivot and the last three extrema v1, v2, v3 of the chain (for n_min = 3, the
+pivot is v1):
 
 - change_index: the pivot's departure; level_before (a): the mean of the T_min samples ending
   there.
@@ -44,7 +50,10 @@ for a release without a jump (a cosine from the old level). For Table 1's own mo
 rest, and for a release that drops further than it rings, the centre and damping come out biased
 (the damping can even look like growth); n_min >= 4 estimates from the ringing's own extrema.
 An oscillation that starts in the direction the signal was already moving (a step up, no pause,
-then ringing upwards) has its first peak as pivot, a quarter period late.
+then ringing upwards) has its first peak as pivot, a quarter period late; so does a release that
+comes before the previous ringing has fallen below A_min / 4 and rested (about 2 s for a
+hose ringing at 2.5 Hz and 5 mN·m). Ringing around a moving centre (the robot keeps pushing)
+is found, but the estimates assume a steady centre: the damping can come out as growth.
 
 Cost: O(1) per sample; a chain keeps only its pivot and its last three extrema.
 """
@@ -109,6 +118,7 @@ class OscillationDetector:
         self._low: _Extremum | None = None
         self._swing_time = 0  # samples the latest swing of a chain took, kept across chains
         self._checked_at = 0  # the latest confirmation or quiet spell
+        self._reported = False  # this episode of oscillation has had its event
         self._end_chain()
 
     def update(self, x: float) -> OscillationEvent | None:
@@ -143,16 +153,18 @@ class OscillationDetector:
         return QUIET_SWINGS * max(self._swing_time, self.params.t_min)
 
     def _is_quiet(self, i: int) -> bool:
-        return self._swing_time > 0 and i - self._checked_at > self._quiet_limit()
+        """No extremum for a while, and the pending one has not moved either: at rest."""
+        if self._swing_time == 0 or i - self._checked_at <= self._quiet_limit():
+            return False
+        pending = self._high if self._low is None else self._low if self._high is None else None
+        return pending is not None and i - pending.index > self._quiet_limit()
 
     def _quiet_spell(self, i: int) -> None:
-        """No extremum for a while. Resting: the chain is over and the search starts afresh."""
-        limit = self._quiet_limit()
+        """The chain and the episode are over; the search starts afresh from here."""
+        self._end_chain()
+        self._high = self._low = None
         self._checked_at = i
-        pending = self._high if self._low is None else self._low if self._high is None else None
-        if pending is not None and i - pending.index > limit:  # not following a slow swing
-            self._end_chain()
-            self._high = self._low = None
+        self._reported = False
 
     def _end_chain(self) -> None:
         self._pivot: _Extremum | None = None  # the first extremum of the chain
@@ -160,7 +172,6 @@ class OscillationDetector:
         self._members = 0
         self._last_swing = 0  # samples the latest swing took
         self._later_spacing = 0  # samples between the extrema after the pivot
-        self._reported = False
 
     def _start_chain(self, pivot: _Extremum) -> None:
         self._end_chain()
@@ -176,13 +187,13 @@ class OscillationDetector:
         previous = self._recent[-1]
         spacing = extremum.index - previous.index
         swing = extremum.index - previous.departure
+        if self._swing_time and not _similar(swing, self._swing_time):
+            self._reported = False  # a motion of another time scale: a new episode
         too_small = abs(extremum.value - previous.value) < p.a_min
         if too_small or spacing < p.t_min or (p.t_max is not None and swing > p.t_max):
             self._start_chain(extremum)
             return None
-        if self._members >= 2 and (
-            self._last_swing > SLOW_SWING * swing or swing > SLOW_SWING * self._last_swing
-        ):
+        if self._members >= 2 and not _similar(swing, self._last_swing):
             self._start_chain(previous)  # the two swings are not of one oscillation
         self._recent.append(extremum)
         self._members += 1
@@ -217,3 +228,8 @@ class OscillationDetector:
             period=2 * self._later_spacing / (self._members - 2) if self._members > 2 else 0.0,
             extrema=self._members,
         )
+
+
+def _similar(swing: int, other: int) -> bool:
+    """Swings of one oscillation: durations within a factor SLOW_SWING of each other."""
+    return swing <= SLOW_SWING * other and other <= SLOW_SWING * swing

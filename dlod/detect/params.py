@@ -107,7 +107,9 @@ class OscillationParams:
     """Parameters of :class:`~dlod.detect.OscillationDetector` (paper section 4.4).
 
     :param t_min: smallest distance in samples between consecutive extrema (T_min).
-    :param a_min: smallest difference in f's unit between consecutive extrema (A_min).
+    :param a_min: smallest difference in f's unit between consecutive extrema (A_min). Noise
+        must stay well below it: about a tenth of it (raw samples) produces no oscillations,
+        a fifth already some.
     :param n_min: consecutive extrema that make an oscillation; three are the fewest that
         define one (two define only a swing).
     :param t_max: largest time in samples of a swing between consecutive extrema, or None.

@@ -35,7 +35,10 @@ The paper states this for rising slopes (m > 0, Δm > 0) and leaves the other si
    MSLs. That bend is the change, not a disturbance, so IsValid leaves out the
    ``junction_margin`` samples of each window next to the junction (default 1, the shared
    sample; 0 is the paper's test on all k + 1 samples) and fits its own line to the rest. The
-   slopes and the jump reported come from those lines.
+   samples left out must still lie between the two lines (give or take the noise and the
+   rounding of the corner), so a spike at the junction is no change. Every candidate, of the
+   paper's test or of point 5, is reported only if these two lines show a slope change that
+   passes the thresholds, or a jump; the slopes and the jump reported come from them.
 5. **Jumps.** Two MSLs that share sample i0 cannot both be straight across a jump, so jumps
    use the window just before (i-2k-1..i-k-1, not sharing a sample). Where the jump lies, both
    windows are straight: their summed squared residuals ``fit_i = SSR_i + SSR_{i-k-1}`` have
@@ -59,11 +62,12 @@ Signature: a = sign(unexplained jump) (0 below jump_min), b = sign(slope before)
 c = sign(slope after) (0 below Δm_min), d = sign(Δm) (0 below Δm_min; never 0 for a slope
 change).
 
-Cost: O(1) per sample from three running sums (Σy, Σjy and Σy² over the window; recomputed
-exactly once per buffer length), rings for the history and monotonic deques for the ±ε
-extremum searches. IsValid, which needs every sample of a window, is evaluated only for a
-candidate that has already passed the cheap thresholds; that is O(k) with numpy, a few times
-per change. The first candidate can be checked after 2k + 2ε + 1 samples (the warm-up).
+Cost: O(1) per sample from three running sums (Σy, Σjy and Σy² over the window, of samples
+relative to a recent one; recomputed exactly once per buffer length), rings for the history and
+monotonic deques for the ±ε extremum searches. IsValid, which needs every sample of a window, is
+evaluated only for a candidate that has already passed the cheap thresholds; that is O(k) with
+numpy, a few times per change. The first candidate can be checked after 2k + 2ε + 1 samples
+(the warm-up).
 """
 
 from __future__ import annotations
@@ -90,6 +94,7 @@ class _Line:
     slope: float  # per sample
     centre: float  # sample index of the centre
     level: float  # value at the centre
+    sigma: float  # RMS deviation of the samples from the line
 
     def at(self, index: float) -> float:
         return self.level + self.slope * (index - self.centre)
@@ -118,7 +123,7 @@ class SlopeChangeDetector:
     def reset(self) -> None:
         """Forget every sample, as if newly built."""
         self._count = 0
-        self._offset = 0.0  # the first sample; stored samples are relative to it
+        self._offset = 0.0  # stored samples are relative to it: the first, then a recent one
         self._samples = [0.0] * self._samples_len
         self._sum_y = 0.0
         self._sum_jy = 0.0
@@ -191,10 +196,22 @@ class SlopeChangeDetector:
             self._sum_yy += y * y
         samples[i % self._samples_len] = y
         if i % self._samples_len == self._samples_len - 1 and i >= n:
-            window = self._between(i - self._k, i)
-            self._sum_y = float(window.sum())
-            self._sum_jy = float(np.arange(n) @ window)
-            self._sum_yy = float(window @ window)
+            self._resync(i, y)
+
+    def _resync(self, i: int, y: float) -> None:
+        """Move the offset to the newest sample and recompute the sums exactly.
+
+        Once per buffer length: the sums then never drift, and samples stay small relative to
+        the offset, however far the signal wanders from where it started.
+        """
+        self._offset += y
+        for ring in (self._samples, self._intercepts):
+            for j, value in enumerate(ring):
+                ring[j] = value - y
+        window = self._between(i - self._k, i)
+        self._sum_y = float(window.sum())
+        self._sum_jy = float(np.arange(self._k + 1) @ window)
+        self._sum_yy = float(window @ window)
 
     def _store_msl(self, i: int) -> tuple[float, float]:
         """Slope and intercept (at x = 0) of the MSL ending at i, kept with its SSR."""
@@ -228,14 +245,14 @@ class SlopeChangeDetector:
             return None
         after = self._slopes[ii % self._lines_len]
         if is_kink and self._is_slope_change(self._slopes[change % self._lines_len], after):
-            event = self._confirm(i, change, before_end=change, paper_candidate=True)
+            event = self._confirm(i, change, before_end=change)
             if event is not None:
                 return event
         if is_jump and (
             self._abs_unexplained[ii % self._stats_len] >= self.params.jump_threshold
             or self._is_slope_change(self._slopes[(change - 1) % self._lines_len], after)
         ):
-            return self._confirm(i, change, before_end=change - 1, paper_candidate=False)
+            return self._confirm(i, change, before_end=change - 1)
         return None
 
     def _is_slope_change(self, before: float, after: float) -> bool:
@@ -244,45 +261,59 @@ class SlopeChangeDetector:
         dm = after - before
         return abs(dm) >= p.dm_min and abs(dm) / max(abs(before), p.dm_min) >= p.dm_ratio_min
 
-    def _confirm(
-        self, i: int, change: int, before_end: int, paper_candidate: bool
-    ) -> SlopeChangeEvent | None:
-        """The event, if both windows (less the junction margin) are straight lines.
-
-        A candidate of the paper's test is a slope change already; one from the least-squares
-        change point must show a jump or a slope change in the lines fitted here.
-        """
+    def _confirm(self, i: int, change: int, before_end: int) -> SlopeChangeEvent | None:
+        """The event, if both windows (less the junction margin) are straight lines, the
+        untested samples lie between them, and the lines show a jump or a slope change."""
         k, p = self._k, self.params
         margin = p.junction_margin
         before = self._valid_line(before_end - k, before_end - margin)
         after = self._valid_line(change + margin, change + k)
         if before is None or after is None:
             return None
+        if not self._between_lines(before_end - margin + 1, change + margin - 1, before, after):
+            return None
         step = after.at(change) - before.at(change)  # the jump at the change sample
         dm = after.slope - before.slope
         untested = change - (before_end - margin)  # to the farthest untested sample's neighbour
         unexplained = math.copysign(max(0.0, abs(step) - abs(dm) * untested), step)
         a = _sign(unexplained, p.jump_threshold)
-        if paper_candidate:  # its MSLs' slope change passed Δm_min: d is that sign
-            msl = (
-                self._slopes[(change + k) % self._lines_len]
-                - self._slopes[change % self._lines_len]
-            )
-            d = 1 if msl > 0 else -1
-        elif a != 0 or self._is_slope_change(before.slope, after.slope):
-            d = _sign(dm, p.dm_min)
-        else:
+        if a == 0 and not self._is_slope_change(before.slope, after.slope):
             return None
         self._last_change = change
         return SlopeChangeEvent(
             index=i,
             change_index=change,
-            signature=(a, _sign(before.slope, p.dm_min), _sign(after.slope, p.dm_min), d),
+            signature=(
+                a,
+                _sign(before.slope, p.dm_min),
+                _sign(after.slope, p.dm_min),
+                _sign(dm, p.dm_min),
+            ),
             slope_before=before.slope,
             slope_after=after.slope,
             dm_ratio=dm / max(abs(before.slope), p.dm_min),
             jump=step,
         )
+
+    def _between_lines(self, start: int, stop: int, before: _Line, after: _Line) -> bool:
+        """Whether the untested samples start..stop lie between the two lines (a spike does not).
+
+        Beyond them by the noise a valid window may have, or by what rounding the corner over
+        the untested samples can take off (the slope change times the junction margin).
+        """
+        if start > stop:
+            return True
+        y = self._between(start, stop) + self._offset
+        tolerance = (
+            self.params.maxdev_max * max(before.sigma, after.sigma)
+            + abs(after.slope - before.slope) * self.params.junction_margin
+            + _rounding_margin(float(np.max(np.abs(y))))
+        )
+        for j, value in enumerate(y.tolist(), start=start):
+            low, high = sorted((before.at(j), after.at(j)))
+            if not low - tolerance <= value <= high + tolerance:
+                return False
+        return True
 
     def _between(self, start: int, stop: int) -> np.ndarray:
         """Samples start..stop (relative to the offset) from the ring."""
@@ -300,12 +331,16 @@ class SlopeChangeDetector:
         level = float(y.mean())
         deviation = np.abs(y - (level + slope * x))
         sigma = math.sqrt(float(np.mean(deviation * deviation)))
-        magnitude = abs(self._offset) + float(np.max(np.abs(y)))
-        margin = max(ROUNDING_MARGIN * magnitude, sys.float_info.min)  # subnormals: all rounding
+        margin = _rounding_margin(abs(self._offset) + float(np.max(np.abs(y))))
         p = self.params
         if sigma > p.sigma_max or float(deviation.max()) > p.maxdev_max * sigma + margin:
             return None
-        return _Line(slope, (start + stop) / 2, level + self._offset)
+        return _Line(slope, (start + stop) / 2, level + self._offset, sigma)
+
+
+def _rounding_margin(magnitude: float) -> float:
+    """Deviations that are rounding at this magnitude (any, for subnormal samples)."""
+    return max(ROUNDING_MARGIN * magnitude, sys.float_info.min)
 
 
 def _unexplained(step: float, slope_change: float) -> float:
