@@ -31,9 +31,10 @@ class TransitionEvent:
 class SlopeChangeEvent(TransitionEvent):
     """An L(a, b, c, d) change: a jump and/or a change of slope.
 
-    Slopes are in the feature's unit per sample; ``jump`` in its unit. The signature's signs:
-    a = jump (0 below ``jump_min``), b / c = slope before / after (0 below ``dm_min``),
-    d = slope change (0 below ``dm_min``).
+    Slopes and jump come from the lines fitted to the window before and the window after the
+    change (less the junction margin); slopes in the feature's unit per sample, ``jump`` in its
+    unit. The signature's signs: a = jump (0 below ``jump_min`` plus what a kink could explain),
+    b / c = slope before / after (0 below ``dm_min``), d = slope change (0 below ``dm_min``).
     """
 
     kind: Literal["L"] = field(default="L", init=False)
@@ -41,7 +42,7 @@ class SlopeChangeEvent(TransitionEvent):
     slope_before: float
     slope_after: float
     dm_ratio: float  # (slope_after - slope_before) / max(|slope_before|, dm_min)
-    jump: float  # MSL after minus MSL before, at the change sample
+    jump: float  # line after minus line before, at the change sample
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
