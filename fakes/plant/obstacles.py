@@ -1,0 +1,222 @@
+"""Convex obstacles with named primitives: boxes, wedges, pyramids and the paper's U-groove.
+
+Every obstacle body is one or more convex parts. A primitive of a part is the set of its face
+planes it lies on: one face (F), two faces meeting in an edge (E), three or more at a vertex (V).
+Primitives are numbered per body and kind (``box.F3``, ``groove.E1``) so that they read like the
+paper's task names; the groove gives its task primitives the names E1, E2, E3, F1, F2.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dlod.contact import ObstaclePrimitive
+from fakes.scene import ConvexPart, Points
+
+Faces = tuple[tuple[int, ...], ...]
+
+
+@dataclass(frozen=True)
+class Part:
+    """A convex polyhedron in the world frame, its faces counter-clockwise seen from outside."""
+
+    body: str
+    name: str
+    vertices_w_m: Points
+    faces: Faces
+    box_half_m: tuple[float, float, float] | None = None  # set for axis-aligned boxes
+
+    @property
+    def planes(self) -> tuple[Points, Points]:
+        """Outward unit normals (f, 3) and offsets (f,): a surface point has n . x = d."""
+        normals, offsets = [], []
+        for face in self.faces:
+            a, b, c = (self.vertices_w_m[j] for j in face[:3])
+            normal = np.cross(b - a, c - a)
+            normal /= np.linalg.norm(normal)
+            normals.append(normal)
+            offsets.append(float(normal @ a))
+        return np.array(normals), np.array(offsets)
+
+    def as_scene(self) -> ConvexPart:
+        """The part as the fake camera draws it."""
+        return ConvexPart(self.body, self.name, self.vertices_w_m, self.faces)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A named body of convex parts, with a name for each of its primitives."""
+
+    name: str
+    parts: tuple[Part, ...]
+    names: Mapping[tuple[str, frozenset[int]], str] = field(default_factory=dict)
+
+    def primitive(self, part: Part, faces: frozenset[int]) -> tuple[ObstaclePrimitive, str]:
+        """Kind and name (``E1``) of the primitive where these faces of the part meet."""
+        kind = (
+            ObstaclePrimitive.F
+            if len(faces) == 1
+            else ObstaclePrimitive.E
+            if len(faces) == 2
+            else ObstaclePrimitive.V
+        )
+        return kind, self.names.get((part.name, faces), "")
+
+
+def box(name: str, centre_w_m: Iterable[float], half_m: Iterable[float]) -> Obstacle:
+    """An axis-aligned box, its primitives numbered automatically."""
+    part = _box_part(name, "box", np.asarray(list(centre_w_m)), np.asarray(list(half_m)))
+    return _numbered(name, (part,))
+
+
+def wedge(name: str, base_centre_w_m: Iterable[float], half_m: Iterable[float]) -> Obstacle:
+    """A triangular prism along y: base 2 hx by 2 hy, ridge 2 hz above the base's centre line."""
+    cx, cy, cz = base_centre_w_m
+    hx, hy, hz = half_m
+    vertices = np.array(
+        [
+            [cx - hx, cy - hy, cz],
+            [cx + hx, cy - hy, cz],
+            [cx, cy - hy, cz + 2 * hz],
+            [cx - hx, cy + hy, cz],
+            [cx + hx, cy + hy, cz],
+            [cx, cy + hy, cz + 2 * hz],
+        ]
+    )
+    faces: Faces = ((0, 1, 2), (3, 5, 4), (0, 3, 4, 1), (1, 4, 5, 2), (0, 2, 5, 3))
+    return _numbered(name, (Part(name, "wedge", vertices, faces),))
+
+
+def pyramid(
+    name: str, base_centre_w_m: Iterable[float], half_base_m: float, height_m: float
+) -> Obstacle:
+    """A square pyramid standing on its base, apex up: its apex is a vertex for E/V and V/V."""
+    cx, cy, cz = base_centre_w_m
+    h = half_base_m
+    vertices = np.array(
+        [
+            [cx - h, cy - h, cz],
+            [cx + h, cy - h, cz],
+            [cx + h, cy + h, cz],
+            [cx - h, cy + h, cz],
+            [cx, cy, cz + height_m],
+        ]
+    )
+    faces: Faces = ((0, 3, 2, 1), (0, 1, 4), (1, 2, 4), (2, 3, 4), (3, 0, 4))
+    return _numbered(name, (Part(name, "pyramid", vertices, faces),))
+
+
+def _box_part(body: str, name: str, centre: Points, half: Points) -> Part:
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    vertices = centre + signs * half
+    # vertex j = 4 (x > 0) + 2 (y > 0) + (z > 0)
+    faces: Faces = (
+        (0, 1, 3, 2),  # -x
+        (4, 6, 7, 5),  # +x
+        (0, 4, 5, 1),  # -y
+        (2, 3, 7, 6),  # +y
+        (0, 2, 6, 4),  # -z
+        (1, 5, 7, 3),  # +z
+    )
+    return Part(body, name, vertices, faces, (float(half[0]), float(half[1]), float(half[2])))
+
+
+def _numbered(
+    body: str,
+    parts: tuple[Part, ...],
+    fixed: Mapping[tuple[str, frozenset[int]], str] | None = None,
+) -> Obstacle:
+    """Name every primitive: the fixed names first, then F, E and V numbered upwards."""
+    names = dict(fixed or {})
+    taken = set(names.values())
+    counters = {"F": 0, "E": 0, "V": 0}
+
+    def next_name(kind: str) -> str:
+        while True:
+            counters[kind] += 1
+            candidate = f"{kind}{counters[kind]}"
+            if candidate not in taken:
+                taken.add(candidate)
+                return candidate
+
+    for part in parts:
+        for key in _primitives(part):
+            if (part.name, key) not in names:
+                kind = "F" if len(key) == 1 else "E" if len(key) == 2 else "V"
+                names[(part.name, key)] = next_name(kind)
+    return Obstacle(body, parts, names)
+
+
+def _primitives(part: Part) -> list[frozenset[int]]:
+    """Faces, then edges (faces sharing two vertices), then vertices (faces sharing one)."""
+    by_vertex: dict[int, set[int]] = {}
+    for f, face in enumerate(part.faces):
+        for v in face:
+            by_vertex.setdefault(v, set()).add(f)
+    faces = [frozenset({f}) for f in range(len(part.faces))]
+    edges = sorted(
+        {
+            frozenset({f, g})
+            for f in range(len(part.faces))
+            for g in range(f + 1, len(part.faces))
+            if len(set(part.faces[f]) & set(part.faces[g])) >= 2
+        },
+        key=sorted,
+    )
+    vertices = [frozenset(by_vertex[v]) for v in sorted(by_vertex)]
+    return faces + edges + vertices
+
+
+@dataclass(frozen=True)
+class GrooveGeometry:
+    """The U-groove of the paper's task (section 2.3), running along x.
+
+    Two walls stand on a base plate; the channel between them is ``width_m`` wide. See
+    fakes/README.md for the picture and how the task's primitives are placed.
+    """
+
+    centre_w_m: tuple[float, float, float] = (0.20, 0.0, 0.0)  # top of the base plate, mid-channel
+    length_m: float = 0.20
+    width_m: float = 0.012  # twice the hose's diameter
+    wall_height_m: float = 0.020
+    wall_thickness_m: float = 0.006
+    base_thickness_m: float = 0.010
+
+
+def groove(name: str = "groove", geometry: GrooveGeometry | None = None) -> Obstacle:
+    """The U-groove: base plate and two walls, with the task's E1, E2, E3, F1 and F2.
+
+    E1 is the top edge of the near wall (y < 0) on the channel side, E2 the same edge of the
+    far wall, E3 the top outer edge of the near wall; F1 is the near wall's inner face (towards
+    the channel), F2 the channel floor (the base plate's top face between the walls).
+    """
+    g = geometry or GrooveGeometry()
+    cx, cy, cz = g.centre_w_m
+    half_length = g.length_m / 2
+    outer = g.width_m / 2 + g.wall_thickness_m
+    base = _box_part(
+        name,
+        "base",
+        np.array([cx, cy, cz - g.base_thickness_m / 2]),
+        np.array([half_length, outer, g.base_thickness_m / 2]),
+    )
+    wall_y = g.width_m / 2 + g.wall_thickness_m / 2
+    half_wall = np.array([half_length, g.wall_thickness_m / 2, g.wall_height_m / 2])
+    near = _box_part(
+        name, "near_wall", np.array([cx, cy - wall_y, cz + g.wall_height_m / 2]), half_wall
+    )
+    far = _box_part(
+        name, "far_wall", np.array([cx, cy + wall_y, cz + g.wall_height_m / 2]), half_wall
+    )
+    # box faces: 0 -x, 1 +x, 2 -y, 3 +y, 4 -z, 5 +z
+    fixed = {
+        ("near_wall", frozenset({3, 5})): "E1",
+        ("far_wall", frozenset({2, 5})): "E2",
+        ("near_wall", frozenset({2, 5})): "E3",
+        ("near_wall", frozenset({3})): "F1",
+        ("base", frozenset({5})): "F2",
+    }
+    return _numbered(name, (base, near, far), fixed)

@@ -1,0 +1,121 @@
+"""The simulated cell: step the physics, move the flange, read the wrist sensor and the truth."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from fakes.plant.model import PlantConfig, build_mjcf, geom_name
+from fakes.plant.obstacles import Obstacle, Part
+from fakes.plant.truth import GroundTruth, RawContact, classify
+from fakes.scene import Points, SceneSnapshot
+
+END_CAP_FACTOR = 1.5
+"""A contact within this many DLO radii (half-widths for a strip) of the tip is at the free end."""
+
+
+class Plant:
+    """One cell in MuJoCo, deterministic: the same commands give the same run.
+
+    The wrist wrench is the load the tool puts on the sensor, in the sensor frame S (axes of the
+    world frame, origin at the flange face; translation only, so S never turns): at rest it is
+    the tool's and the DLO's weight pulling down, F_z = -(m_tool + m_dlo) g.
+    """
+
+    def __init__(self, config: PlantConfig | None = None) -> None:
+        self.config = config or PlantConfig()
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(self.config))
+        self.data = mujoco.MjData(self.model)
+        self._start = np.array(self.config.flange_start_w_m, dtype=float)
+        self._flex = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_FLEX, "dlo")
+        self._force = self.model.sensor("force").adr[0]
+        self._torque = self.model.sensor("torque").adr[0]
+        self._flange = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "flange")
+        self._parts = self._geom_parts()
+        material = self.config.material
+        self._end_cap_m = END_CAP_FACTOR * max(material.outer_radius_m, material.half_width_m)
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since start."""
+        return float(self.data.time)
+
+    @property
+    def solver_warnings(self) -> int:
+        """How often MuJoCo warned of an ill-conditioned solve so far (see fakes/README.md)."""
+        warnings = (mujoco.mjtWarning.mjWARN_INERTIA, mujoco.mjtWarning.mjWARN_BADQACC)
+        return sum(int(self.data.warning[w].number) for w in warnings)
+
+    def command_flange(self, target_w_m: Points) -> None:
+        """Set the servo targets: the flange goes there with the servos' lag."""
+        self.data.ctrl[:3] = np.asarray(target_w_m, dtype=float) - self._start
+
+    def step(self, steps: int = 1) -> None:
+        """Advance the physics by ``steps`` time steps."""
+        mujoco.mj_step(self.model, self.data, nstep=steps)
+
+    def advance(self, duration_s: float) -> None:
+        """Advance the physics by (a whole number of steps closest to) ``duration_s``."""
+        self.step(max(1, round(duration_s / self.model.opt.timestep)))
+
+    def wrench_sensor(self) -> Points:
+        """Fx, Fy, Fz (N), Tx, Ty, Tz (N·m) that the tool puts on the wrist sensor, frame S."""
+        force = self.data.sensordata[self._force : self._force + 3]
+        torque = self.data.sensordata[self._torque : self._torque + 3]
+        wrench: Points = -np.concatenate([force, torque])
+        return wrench
+
+    def flange_w_m(self) -> Points:
+        """Where the flange (and the sensor) is."""
+        position: Points = self.data.xpos[self._flange].copy()
+        return position
+
+    def dlo_points_w_m(self) -> Points:
+        """The DLO's centre line, from the clamp to the free end."""
+        start = self.model.flex_vertadr[self._flex]
+        count = self.model.flex_vertnum[self._flex]
+        points: Points = self.data.flexvert_xpos[start : start + count].copy()
+        return points
+
+    def raw_contacts(self) -> list[RawContact]:
+        """MuJoCo's contacts between the DLO and obstacle parts."""
+        found = []
+        for j in range(self.data.ncon):
+            contact = self.data.contact[j]
+            side = (
+                0 if contact.flex[0] == self._flex else 1 if contact.flex[1] == self._flex else -1
+            )
+            if side < 0:
+                continue
+            geom = int(contact.geom[1 - side])
+            if geom in self._parts:
+                obstacle, part = self._parts[geom]
+                found.append(
+                    RawContact(part, obstacle, contact.pos.copy(), int(contact.elem[side]))
+                )
+        return found
+
+    def ground_truth(self) -> GroundTruth:
+        """The classified contacts now."""
+        points = self.dlo_points_w_m()
+        return classify(self.raw_contacts(), points[-1], self._end_cap_m, len(points) - 2)
+
+    def scene(self) -> SceneSnapshot:
+        """The geometry the fake camera draws."""
+        material = self.config.material
+        return SceneSnapshot(
+            time_s=self.time_s,
+            dlo_centreline_w_m=self.dlo_points_w_m(),
+            dlo_radius_m=max(material.outer_radius_m, material.half_width_m),
+            parts=tuple(part.as_scene() for _, part in self._parts.values()),
+            flange_w_m=self.flange_w_m(),
+        )
+
+    def _geom_parts(self) -> dict[int, tuple[Obstacle, Part]]:
+        parts = {}
+        for obstacle in self.config.obstacles:
+            for part in obstacle.parts:
+                geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom_name(part))
+                parts[geom] = (obstacle, part)
+        return parts
