@@ -344,7 +344,8 @@ def test_any_single_kink_on_a_sample_is_found_exactly_or_not_at_all(k, eps, befo
 @given(
     k=st.integers(8, 30),
     eps=st.integers(1, 8),
-    slope=st.floats(-0.5, 0.5),
+    # at |slope| = dm_min the sign of a fitted slope is decided by rounding: left out
+    slope=st.floats(-0.5, 0.5).filter(lambda s: abs(abs(s) - 0.01) > 1e-9),
     jump=st.floats(-50.0, 50.0).filter(lambda j: abs(j) > 2.0),
 )
 def test_any_single_jump_is_found_with_its_sign(k, eps, slope, jump):
