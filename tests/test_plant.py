@@ -69,7 +69,7 @@ def run(
 ) -> tuple[np.ndarray, np.ndarray, list[ContactState | None]]:
     """Times, moments and states every 10 ms through the moves."""
     times, moments, states = [], [], []
-    for k, target in enumerate(targets(plant.flange_w_m(), moves, 0.001)):
+    for k, target in enumerate(targets(plant.flange_target_w_m(), moves, 0.001)):
         plant.command_flange(target)
         plant.step()
         if k % 10 == 9:

@@ -8,6 +8,7 @@ paper's task names; the groove gives its task primitives the names E1, E2, E3, F
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -55,15 +56,21 @@ class Obstacle:
     names: Mapping[tuple[str, frozenset[int]], str] = field(default_factory=dict)
 
     def primitive(self, part: Part, faces: frozenset[int]) -> tuple[ObstaclePrimitive, str]:
-        """Kind and name (``E1``) of the primitive where these faces of the part meet."""
+        """Kind and name (``E1``) of the primitive where these faces of the part meet: the one
+        with the fewest faces among those on all of them (two faces that meet only in a vertex,
+        or three of a pyramid's four at its apex, are that vertex)."""
+        on_all = [key for (name, key) in self.names if name == part.name and key >= faces]
+        if not on_all:  # not on the part's surface; cannot happen for a contact
+            raise ValueError(f"{self.name}.{part.name} has no primitive on faces {sorted(faces)}")
+        key = min(on_all, key=lambda k: (len(k), sorted(k)))
         kind = (
             ObstaclePrimitive.F
-            if len(faces) == 1
+            if len(key) == 1
             else ObstaclePrimitive.E
-            if len(faces) == 2
+            if len(key) == 2
             else ObstaclePrimitive.V
         )
-        return kind, self.names.get((part.name, faces), "")
+        return kind, self.names[(part.name, key)]
 
 
 def box(name: str, centre_w_m: Iterable[float], half_m: Iterable[float]) -> Obstacle:
@@ -72,41 +79,156 @@ def box(name: str, centre_w_m: Iterable[float], half_m: Iterable[float]) -> Obst
     return _numbered(name, (part,))
 
 
-def wedge(name: str, base_centre_w_m: Iterable[float], half_m: Iterable[float]) -> Obstacle:
-    """A triangular prism along y: base 2 hx by 2 hy, ridge 2 hz above the base's centre line."""
+def wedge(
+    name: str,
+    base_centre_w_m: Iterable[float],
+    half_m: Iterable[float],
+    ridge_offset_m: float = 0.0,
+) -> Obstacle:
+    """A triangular prism along y: base 2 hx by 2 hy, ridge 2 hz above the base's centre line
+    shifted by ``ridge_offset_m`` in x (-hx: a right wedge with a vertical back face)."""
+    cx, cy, cz = base_centre_w_m
+    hx, hy, hz = half_m
+    rx = cx + ridge_offset_m
+    vertices = np.array(
+        [
+            [cx - hx, cy - hy, cz],
+            [cx + hx, cy - hy, cz],
+            [rx, cy - hy, cz + 2 * hz],
+            [cx - hx, cy + hy, cz],
+            [cx + hx, cy + hy, cz],
+            [rx, cy + hy, cz + 2 * hz],
+        ]
+    )
+    return convex(name, vertices, "wedge")
+
+
+def hip_roof(
+    name: str,
+    base_centre_w_m: Iterable[float],
+    half_m: Iterable[float],
+    ridge_half_m: float,
+) -> Obstacle:
+    """A wedge whose ridge (along y, 2 hz above the base) stops ``ridge_half_m`` from the
+    middle at +y, where a sloping end face meets the long faces in two hip edges."""
     cx, cy, cz = base_centre_w_m
     hx, hy, hz = half_m
     vertices = np.array(
         [
             [cx - hx, cy - hy, cz],
             [cx + hx, cy - hy, cz],
-            [cx, cy - hy, cz + 2 * hz],
-            [cx - hx, cy + hy, cz],
             [cx + hx, cy + hy, cz],
-            [cx, cy + hy, cz + 2 * hz],
+            [cx - hx, cy + hy, cz],
+            [cx, cy - hy, cz + 2 * hz],
+            [cx, cy + ridge_half_m, cz + 2 * hz],
         ]
     )
-    faces: Faces = ((0, 1, 2), (3, 5, 4), (0, 3, 4, 1), (1, 4, 5, 2), (0, 2, 5, 3))
-    return _numbered(name, (Part(name, "wedge", vertices, faces),))
+    return convex(name, vertices, "roof")
+
+
+def bent_ridge(
+    name: str,
+    base_centre_w_m: Iterable[float],
+    half_m: Iterable[float],
+    bend_y_m: float,
+    drop_m: float,
+) -> Obstacle:
+    """A wedge whose ridge (along y, 2 hz above the base's centre line) bends down at
+    ``bend_y_m`` from the middle and reaches the +y end ``drop_m`` lower: at the bend a vertex,
+    beyond it a descending edge."""
+    cx, cy, cz = base_centre_w_m
+    hx, hy, hz = half_m
+    vertices = np.array(
+        [
+            [cx - hx, cy - hy, cz],
+            [cx + hx, cy - hy, cz],
+            [cx + hx, cy + hy, cz],
+            [cx - hx, cy + hy, cz],
+            [cx, cy - hy, cz + 2 * hz],
+            [cx, cy + bend_y_m, cz + 2 * hz],
+            [cx, cy + hy, cz + 2 * hz - drop_m],
+        ]
+    )
+    return convex(name, vertices, "ridge")
+
+
+def convex(name: str, vertices_w_m: Points, kind: str = "hull") -> Obstacle:
+    """The convex hull of the vertices as one part called ``kind``, its primitives numbered."""
+    vertices = np.asarray(vertices_w_m, dtype=float)
+    return _numbered(name, (Part(name, kind, vertices, hull_faces(vertices)),))
+
+
+def hull_faces(vertices: Points, tolerance_m: float = 1e-9) -> Faces:
+    """The faces of the convex hull of a few vertices (all of them corners), each wound
+    counter-clockwise seen from outside.
+
+    By brute force over vertex triples: for the dozen corners of an obstacle this is simpler
+    than a general hull algorithm and, unlike a triangulating one, gives whole polygonal faces.
+    """
+    planes: list[tuple[Points, float]] = []
+    count = len(vertices)
+    for i in range(count):
+        for j in range(i + 1, count):
+            for k in range(j + 1, count):
+                normal = np.cross(vertices[j] - vertices[i], vertices[k] - vertices[i])
+                if np.linalg.norm(normal) < tolerance_m:
+                    continue
+                normal = normal / np.linalg.norm(normal)
+                side = (vertices - vertices[i]) @ normal
+                if side.max() > tolerance_m:
+                    normal, side = -normal, -side
+                if side.max() <= tolerance_m and not any(
+                    np.allclose(normal, n) and abs(normal @ vertices[i] - d) < tolerance_m
+                    for n, d in planes
+                ):
+                    planes.append((normal, float(normal @ vertices[i])))
+    return tuple(_face_on_plane(vertices, n, d, tolerance_m) for n, d in planes)
+
+
+def _face_on_plane(
+    vertices: Points, normal: Points, offset: float, tolerance_m: float
+) -> tuple[int, ...]:
+    on = np.flatnonzero(np.abs(vertices @ normal - offset) < tolerance_m)
+    centre = vertices[on].mean(axis=0)
+    u = vertices[on[0]] - centre
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    angles = [math.atan2(float((p - centre) @ v), float((p - centre) @ u)) for p in vertices[on]]
+    return tuple(int(on[a]) for a in np.argsort(angles))
+
+
+def upside_down(obstacle: Obstacle, plane_z_m: float) -> Obstacle:
+    """The obstacle mirrored in the horizontal plane at ``plane_z_m``: a ceiling from a floor."""
+    parts = []
+    for part in obstacle.parts:
+        vertices = part.vertices_w_m * np.array([1.0, 1.0, -1.0]) + np.array([0, 0, 2 * plane_z_m])
+        faces = tuple(tuple(reversed(face)) for face in part.faces)
+        parts.append(Part(part.body, part.name, vertices, faces, part.box_half_m))
+    return Obstacle(obstacle.name, tuple(parts), obstacle.names)
 
 
 def pyramid(
-    name: str, base_centre_w_m: Iterable[float], half_base_m: float, height_m: float
+    name: str,
+    base_centre_w_m: Iterable[float],
+    half_base_m: float,
+    height_m: float,
+    apex_offset_m: tuple[float, float] = (0.0, 0.0),
 ) -> Obstacle:
-    """A square pyramid standing on its base, apex up: its apex is a vertex for E/V and V/V."""
+    """A square pyramid standing on its base, apex up (shifted by ``apex_offset_m`` in x, y
+    from above the base's centre): its apex is a vertex for E/V."""
     cx, cy, cz = base_centre_w_m
     h = half_base_m
+    ax, ay = cx + apex_offset_m[0], cy + apex_offset_m[1]
     vertices = np.array(
         [
             [cx - h, cy - h, cz],
             [cx + h, cy - h, cz],
             [cx + h, cy + h, cz],
             [cx - h, cy + h, cz],
-            [cx, cy, cz + height_m],
+            [ax, ay, cz + height_m],
         ]
     )
-    faces: Faces = ((0, 3, 2, 1), (0, 1, 4), (1, 2, 4), (2, 3, 4), (3, 0, 4))
-    return _numbered(name, (Part(name, "pyramid", vertices, faces),))
+    return convex(name, vertices, "pyramid")
 
 
 def _box_part(body: str, name: str, centre: Points, half: Points) -> Part:

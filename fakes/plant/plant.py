@@ -59,12 +59,29 @@ class Plant:
         """Advance the physics by (a whole number of steps closest to) ``duration_s``."""
         self.step(max(1, round(duration_s / self.model.opt.timestep)))
 
+    def state(self) -> Points:
+        """Everything that determines the future: time, positions, velocities, targets."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state: Points = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return state
+
+    def restore(self, state: Points) -> None:
+        """Go back to a ``state()`` of this plant or of one that differs only in obstacles."""
+        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(self.model, self.data)
+
     def wrench_sensor(self) -> Points:
         """Fx, Fy, Fz (N), Tx, Ty, Tz (N·m) that the tool puts on the wrist sensor, frame S."""
         force = self.data.sensordata[self._force : self._force + 3]
         torque = self.data.sensordata[self._torque : self._torque + 3]
         wrench: Points = -np.concatenate([force, torque])
         return wrench
+
+    def flange_target_w_m(self) -> Points:
+        """Where the servos are told to hold the flange (it sags a little under load)."""
+        target: Points = self._start + self.data.ctrl[:3]
+        return target
 
     def flange_w_m(self) -> Points:
         """Where the flange (and the sensor) is."""
@@ -92,7 +109,13 @@ class Plant:
             if geom in self._parts:
                 obstacle, part = self._parts[geom]
                 found.append(
-                    RawContact(part, obstacle, contact.pos.copy(), int(contact.elem[side]))
+                    RawContact(
+                        part,
+                        obstacle,
+                        contact.pos.copy(),
+                        int(contact.elem[side]),
+                        -float(contact.dist),
+                    )
                 )
         return found
 

@@ -30,6 +30,7 @@ class RawContact:
     obstacle: Obstacle
     position_w_m: Points  # (3,)
     element: int  # index of the DLO's capsule element (0 at the gripper)
+    depth_m: float  # penetration, > 0 when touching
 
 
 @dataclass(frozen=True)
@@ -58,9 +59,16 @@ def classify(
     end_cap_m: float,
     last_element: int,
 ) -> GroundTruth:
-    """Classify every raw contact; contacts of one primitive pair count once."""
+    """Classify every raw contact; contacts of one primitive pair count once.
+
+    One straight element of the DLO touching one obstacle part is one contact, the deepest:
+    MuJoCo may report two for it (a 10 mm straight capsule under a face that ends in an edge
+    touches both), where the curved DLO it stands for touches in one point. Where the end and
+    the body touch the same obstacle primitive, the DLO lies along it up to its end: one
+    contact of the body (a wire lying on a face is E/F, not V/F and E/F).
+    """
     contacts = set()
-    for contact in raw:
+    for contact in _deepest_per_element(raw):
         faces = _faces_touched(contact.part, contact.position_w_m)
         kind, label = contact.obstacle.primitive(contact.part, faces)
         at_tip = contact.element == last_element and (
@@ -68,7 +76,23 @@ def classify(
         )
         dlo = DloPrimitive.V if at_tip else DloPrimitive.E
         contacts.add(Contact(dlo, kind, label.lstrip("FEV"), contact.obstacle.name))
-    return GroundTruth(frozenset(contacts))
+    return GroundTruth(frozenset(_body_along_end(contacts)))
+
+
+def _deepest_per_element(raw: Iterable[RawContact]) -> list[RawContact]:
+    deepest: dict[tuple[int, int], RawContact] = {}
+    for contact in raw:
+        key = (contact.element, id(contact.part))
+        if key not in deepest or contact.depth_m > deepest[key].depth_m:
+            deepest[key] = contact
+    return list(deepest.values())
+
+
+def _body_along_end(contacts: set[Contact]) -> set[Contact]:
+    body = {(c.obstacle, c.label, c.body) for c in contacts if c.dlo is DloPrimitive.E}
+    return {
+        c for c in contacts if c.dlo is DloPrimitive.E or (c.obstacle, c.label, c.body) not in body
+    }
 
 
 def _faces_touched(part: Part, point_w_m: Points) -> frozenset[int]:

@@ -1,0 +1,186 @@
+"""A scenario: a cell, a flange motion and the contact states it should produce; and its run."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from fakes.plant.materials import Material
+from fakes.plant.model import PlantConfig
+from fakes.plant.motion import Move, targets
+from fakes.plant.obstacles import Obstacle
+from fakes.plant.plant import Plant
+from fakes.plant.truth import GroundTruth
+from fakes.scene import Points
+
+MIN_DWELL_S = 0.05
+"""States shorter than this are bounces (an end that hits a face rebounds for a few tens of ms);
+the settled sequence leaves them out. truth.jsonl keeps every change."""
+
+SETTLE_STEP_S = 0.5
+SETTLED_M = 2e-6
+"""The DLO is at rest when its free end moved less than this in the last ``SETTLE_STEP_S``
+(the hose creeps for ten seconds before it gets there)."""
+SETTLE_MAX_S = 60.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One reproducible experiment of the paper's kind."""
+
+    name: str
+    row: str  # the Table 2 row it produces, "N->V/F" or "V/F->V/E->N"; "task" for the groove
+    material: Material
+    obstacles: tuple[Obstacle, ...]
+    moves: tuple[Move, ...]
+    expected: tuple[str, ...]  # the settled sequence of states, e.g. ("N", "V/F")
+    pitch_deg: float = 0.0
+    note: str = ""  # how the experiment works, for fakes/README.md
+
+    def config(self) -> PlantConfig:
+        """The plant of this scenario."""
+        return PlantConfig(
+            material=self.material,
+            obstacles=self.obstacles,
+            pitch_deg=self.pitch_deg,
+        )
+
+    @property
+    def obstacle_names(self) -> str:
+        """The obstacles, comma-separated."""
+        return ",".join(o.name for o in self.obstacles)
+
+
+@dataclass(frozen=True)
+class Unproducible:
+    """A Table 2 row the plant cannot produce, and the physical reason."""
+
+    row: str
+    reason: str
+
+
+@dataclass
+class ScenarioRun:
+    """What a run recorded: the wrench at every physics step and every change of contacts."""
+
+    scenario: Scenario
+    wrench: Points  # (n, 7): t (s), Fx, Fy, Fz (N), Tx, Ty, Tz (N·m), sensor frame, noise-free
+    changes: list[tuple[float, GroundTruth]] = field(default_factory=list)
+    solver_warnings: int = 0
+
+    def settled_sequence(self, min_dwell_s: float = MIN_DWELL_S) -> list[str]:
+        """The states that lasted at least ``min_dwell_s``, repeats merged ("double" for two)."""
+        end = float(self.wrench[-1, 0]) if len(self.wrench) else 0.0
+        names = [_name(truth) for _, truth in self.changes]
+        times = [t for t, _ in self.changes] + [end]
+        lasting = [n for j, n in enumerate(names) if times[j + 1] - times[j] >= min_dwell_s]
+        return [n for j, n in enumerate(lasting) if j == 0 or n != lasting[j - 1]]
+
+    def write(self, out: Path) -> None:
+        """``truth.jsonl`` (one line per change) and ``wrench.npy`` into ``out``."""
+        out.mkdir(parents=True, exist_ok=True)
+        with (out / "truth.jsonl").open("w") as file:
+            for t, truth in self.changes:
+                file.write(json.dumps({"t": round(t, 6), **truth.to_dict()}) + "\n")
+        np.save(out / "wrench.npy", self.wrench)
+
+
+@dataclass(frozen=True)
+class Rest:
+    """The DLO at rest, hanging free from the clamp at the start pose."""
+
+    state: Points  # Plant.state(): the same for every obstacle layout
+    points_w_m: Points  # (n, 3) centre line, clamp to free end
+    radius_m: float  # half the DLO's height: its radius, half the thickness of a strip
+
+    def height_at(self, x_m: float) -> float:
+        """Height of the centre line where it passes ``x_m`` (world x, m)."""
+        order = np.argsort(self.points_w_m[:, 0])
+        return float(np.interp(x_m, self.points_w_m[order, 0], self.points_w_m[order, 2]))
+
+    def below(self, x_m: float, gap_m: float) -> float:
+        """The height ``gap_m`` under the DLO's underside where it passes ``x_m``."""
+        return self.height_at(x_m) - self.radius_m - gap_m
+
+    def above(self, x_m: float, gap_m: float) -> float:
+        """The height ``gap_m`` over the DLO's top where it passes ``x_m``."""
+        return self.height_at(x_m) + self.radius_m + gap_m
+
+    @property
+    def tip_w_m(self) -> Points:
+        """The free end."""
+        tip: Points = self.points_w_m[-1]
+        return tip
+
+
+@cache
+def rest(material: Material, pitch_deg: float = 0.0) -> Rest:
+    """The DLO come to rest without obstacles: every scenario starts from it."""
+    plant = Plant(PlantConfig(material=material, pitch_deg=pitch_deg))
+    moved = np.inf
+    while moved > SETTLED_M:
+        if plant.time_s > SETTLE_MAX_S:
+            raise RuntimeError(f"{material.name} does not come to rest in {SETTLE_MAX_S} s")
+        before = plant.dlo_points_w_m()[-1]
+        plant.advance(SETTLE_STEP_S)
+        moved = float(np.linalg.norm(plant.dlo_points_w_m()[-1] - before))
+    return Rest(plant.state(), plant.dlo_points_w_m(), material.outer_radius_m)
+
+
+def start(scenario: Scenario) -> Plant:
+    """The scenario's plant with the DLO at rest (obstacles are placed clear of it)."""
+    plant = Plant(scenario.config())
+    plant.restore(rest(scenario.material, scenario.pitch_deg).state)
+    if plant.raw_contacts():
+        raise ValueError(f"scenario {scenario.name}: an obstacle touches the DLO at rest")
+    return plant
+
+
+def run(scenario: Scenario, realtime: bool = False) -> ScenarioRun:
+    """Start at rest, then drive the flange through the moves; paced to the wall clock if asked."""
+    plant = start(scenario)
+    period = plant.model.opt.timestep
+    moves = list(scenario.moves)
+    total = round(sum(m.duration_s() for m in moves) / period)
+    wrench = np.empty((total, 7))
+    result = ScenarioRun(scenario, wrench)
+    start_wall, start_sim = time.monotonic(), plant.time_s
+    last: GroundTruth | None = None
+    for k, target in enumerate(targets(plant.flange_target_w_m(), moves, period)):
+        if k >= total:
+            break
+        plant.command_flange(target)
+        plant.step()
+        wrench[k, 0] = plant.time_s - start_sim
+        wrench[k, 1:] = plant.wrench_sensor()
+        truth = plant.ground_truth()
+        if last is None or truth.contacts != last.contacts:
+            result.changes.append((wrench[k, 0], truth))
+            last = truth
+        if realtime:
+            _pace(start_wall + wrench[k, 0])
+    result.wrench = wrench[: k + 1]
+    result.solver_warnings = plant.solver_warnings
+    return result
+
+
+def _pace(deadline: float) -> None:
+    delay = deadline - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+
+
+def _name(truth: GroundTruth) -> str:
+    state = truth.state
+    return state.value if state is not None else "double"
+
+
+def parse_row(row: str) -> Sequence[str]:
+    """``"V/F->V/E->N"`` as its states."""
+    return row.split("->")
