@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dlod.contact import parse_contact_expression
 from fakes.plant.materials import Material
 from fakes.plant.model import PlantConfig
 from fakes.plant.motion import Move, targets
@@ -74,13 +75,35 @@ class ScenarioRun:
     changes: list[tuple[float, GroundTruth]] = field(default_factory=list)
     solver_warnings: int = 0
 
+    def settled(self, min_dwell_s: float = MIN_DWELL_S) -> list[GroundTruth]:
+        """The contact sets that lasted at least ``min_dwell_s``, repeats merged."""
+        end = float(self.wrench[-1, 0]) if len(self.wrench) else 0.0
+        times = [t for t, _ in self.changes] + [end]
+        lasting = [
+            truth
+            for j, (_, truth) in enumerate(self.changes)
+            if times[j + 1] - times[j] >= min_dwell_s
+        ]
+        return [truth for j, truth in enumerate(lasting) if j == 0 or truth != lasting[j - 1]]
+
     def settled_sequence(self, min_dwell_s: float = MIN_DWELL_S) -> list[str]:
         """The states that lasted at least ``min_dwell_s``, repeats merged ("double" for two)."""
-        end = float(self.wrench[-1, 0]) if len(self.wrench) else 0.0
-        names = [_name(truth) for _, truth in self.changes]
-        times = [t for t, _ in self.changes] + [end]
-        lasting = [n for j, n in enumerate(names) if times[j + 1] - times[j] >= min_dwell_s]
-        return [n for j, n in enumerate(lasting) if j == 0 or n != lasting[j - 1]]
+        names = [_name(truth) for truth in self.settled(min_dwell_s)]
+        return [n for j, n in enumerate(names) if j == 0 or n != names[j - 1]]
+
+    def follows(self, expressions: Sequence[str], min_dwell_s: float = MIN_DWELL_S) -> bool:
+        """Whether the settled contact sets match the contact expressions one after another
+        (``"N"``, ``"E/E1"``, ``"E/E1 & (E/E2 | E/E3)"``), each for one or more sets."""
+        steps = [parse_contact_expression(text) for text in expressions]
+        at = -1
+        for truth in self.settled(min_dwell_s):
+            if at >= 0 and steps[at].matches(truth.contacts):
+                continue
+            if at + 1 < len(steps) and steps[at + 1].matches(truth.contacts):
+                at += 1
+                continue
+            return False
+        return at == len(steps) - 1
 
     def write(self, out: Path) -> None:
         """``truth.jsonl`` (one line per change) and ``wrench.npy`` into ``out``."""
