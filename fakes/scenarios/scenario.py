@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from dlod.contact import parse_contact_expression
 from fakes.plant.materials import Material
-from fakes.plant.model import PlantConfig
+from fakes.plant.model import PlantConfig, build_mjcf
 from fakes.plant.motion import Move, targets
 from fakes.plant.obstacles import Obstacle
 from fakes.plant.plant import Plant
@@ -144,16 +148,55 @@ class Rest:
 
 @cache
 def rest(material: Material, pitch_deg: float = 0.0) -> Rest:
-    """The DLO come to rest without obstacles: every scenario starts from it."""
-    plant = Plant(PlantConfig(material=material, pitch_deg=pitch_deg))
+    """The DLO come to rest without obstacles: every scenario starts from it.
+
+    Settling takes seconds of computing (the hose creeps for ten seconds of simulated time),
+    so the result is kept in ``$DLOD_CACHE`` (default ``~/.cache/dlod``) under a hash of the
+    MuJoCo model and version: the physics is deterministic, the file only saves the time.
+    """
+    config = PlantConfig(material=material, pitch_deg=pitch_deg)
+    path = _cache_dir() / f"rest-{_model_key(config)}.npz"
+    try:
+        with np.load(path) as saved:
+            return Rest(saved["state"], saved["points"], material.outer_radius_m)
+    except (OSError, KeyError, ValueError):
+        pass
+    plant = _settled(config)
+    found = Rest(plant.state(), plant.dlo_points_w_m(), material.outer_radius_m)
+    _save(path, {"state": found.state, "points": found.points_w_m})
+    return found
+
+
+def _settled(config: PlantConfig) -> Plant:
+    plant = Plant(config)
     moved = np.inf
     while moved > SETTLED_M:
         if plant.time_s > SETTLE_MAX_S:
-            raise RuntimeError(f"{material.name} does not come to rest in {SETTLE_MAX_S} s")
+            raise RuntimeError(f"{config.material.name} does not come to rest in {SETTLE_MAX_S} s")
         before = plant.dlo_points_w_m()[-1]
         plant.advance(SETTLE_STEP_S)
         moved = float(np.linalg.norm(plant.dlo_points_w_m()[-1] - before))
-    return Rest(plant.state(), plant.dlo_points_w_m(), material.outer_radius_m)
+    return plant
+
+
+def _cache_dir() -> Path:
+    return Path(os.environ.get("DLOD_CACHE", Path.home() / ".cache" / "dlod"))
+
+
+def _model_key(config: PlantConfig) -> str:
+    text = f"{build_mjcf(config)}|{mujoco.__version__}|{SETTLED_M}|{SETTLE_STEP_S}"
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _save(path: Path, arrays: dict[str, Points]) -> None:
+    """Write atomically; a cache that cannot be written is only slower."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as file:
+            np.savez(file, allow_pickle=False, **arrays)
+        os.replace(file.name, path)
+    except OSError:
+        pass
 
 
 def start(scenario: Scenario) -> Plant:
@@ -165,7 +208,13 @@ def start(scenario: Scenario) -> Plant:
     return plant
 
 
-def run(scenario: Scenario, realtime: bool = False) -> ScenarioRun:
+StepObserver = Callable[[float, Plant], None]
+"""Called after every physics step with the scenario time (s) and the plant."""
+
+
+def run(
+    scenario: Scenario, realtime: bool = False, observer: StepObserver | None = None
+) -> ScenarioRun:
     """Start at rest, then drive the flange through the moves; paced to the wall clock if asked."""
     plant = start(scenario)
     period = plant.model.opt.timestep
@@ -186,6 +235,8 @@ def run(scenario: Scenario, realtime: bool = False) -> ScenarioRun:
         if last is None or truth.contacts != last.contacts:
             result.changes.append((wrench[k, 0], truth))
             last = truth
+        if observer is not None:
+            observer(float(wrench[k, 0]), plant)
         if realtime:
             _pace(start_wall + wrench[k, 0])
     result.wrench = wrench[: k + 1]
