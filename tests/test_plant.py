@@ -100,6 +100,22 @@ def test_pressing_the_free_end_onto_a_face_raises_the_moment():
     assert tared[-1] > 5 * tared[0]
 
 
+def test_with_a_contact_the_wrist_feels_what_the_servos_hold():
+    # the flange's balance, independent of the sensors: servo force + flange weight + the
+    # tool's load on the flange = 0; a face pressing on the DLO must show in the wrist force
+    tip = settled(WIRE, seconds=4.0, pitch_deg=PITCH_DEG).dlo_points_w_m()[-1]
+    face = box("box", (tip[0], 0.0, tip[2] - 0.003 - 0.05), (0.05, 0.05, 0.05))
+    plant = settled(WIRE, seconds=4.0, obstacles=(face,), pitch_deg=PITCH_DEG)
+    free = plant.wrench_sensor()
+    run(plant, [Move((0, 0, -0.008), speed_m_s=0.004, pause_s=1.0)])
+    assert plant.ground_truth().state is ContactState.V_F
+    flange_mass = plant.model.body_mass[plant.model.body("flange").id]
+    held = -plant.data.actuator_force[:3] + np.array([0.0, 0.0, flange_mass * G])
+    pressed = plant.wrench_sensor()
+    assert pressed[2] - free[2] > 0.005  # the face carries some of the wire: > 5 mN
+    assert pressed[:3] == pytest.approx(held, abs=1e-4)
+
+
 def test_sliding_the_end_off_an_edge_steps_and_rings():
     # Figure 10: the end pressed on a face slides sideways off its edge, V/F -> V/E -> N
     tip = settled(WIRE, seconds=4.0, pitch_deg=PITCH_DEG).dlo_points_w_m()[-1]

@@ -31,6 +31,8 @@ class Plant:
         self._force = self.model.sensor("force").adr[0]
         self._torque = self.model.sensor("torque").adr[0]
         self._flange = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "flange")
+        self._site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "ft")
+        self._contact_force = np.zeros(6)
         self._parts = self._geom_parts()
         material = self.config.material
         self._end_cap_m = END_CAP_FACTOR * max(material.outer_radius_m, material.half_width_m)
@@ -72,11 +74,34 @@ class Plant:
         mujoco.mj_forward(self.model, self.data)
 
     def wrench_sensor(self) -> Points:
-        """Fx, Fy, Fz (N), Tx, Ty, Tz (N·m) that the tool puts on the wrist sensor, frame S."""
-        force = self.data.sensordata[self._force : self._force + 3]
-        torque = self.data.sensordata[self._torque : self._torque + 3]
-        wrench: Points = -np.concatenate([force, torque])
+        """Fx, Fy, Fz (N), Tx, Ty, Tz (N·m) that the tool puts on the wrist sensor, frame S.
+
+        MuJoCo's force and torque sensors leave out contact forces on a flex (its
+        ``mj_rnePostConstraint`` adds contact forces through the bodies of the contact's geoms,
+        and a flex contact has none on the flex side), so the loads of the obstacles on the
+        DLO are added here: every contact force acting on the DLO, and its moment about the
+        sensor. (Weight and inertia of the DLO are in the sensors already: its vertices are
+        bodies inside the tool.)
+        """
+        force = -self.data.sensordata[self._force : self._force + 3]
+        torque = -self.data.sensordata[self._torque : self._torque + 3]
+        origin = self.data.site_xpos[self._site]
+        for j in range(self.data.ncon):
+            on_dlo = self._force_on_dlo(j)
+            if on_dlo is not None:
+                force = force + on_dlo
+                torque = torque + np.cross(self.data.contact[j].pos - origin, on_dlo)
+        wrench: Points = np.concatenate([force, torque])
         return wrench
+
+    def _force_on_dlo(self, j: int) -> Points | None:
+        """The force (world) the contact ``j`` exerts on the DLO, None if not the DLO's."""
+        contact = self.data.contact[j]
+        if self._flex not in (contact.flex[0], contact.flex[1]):
+            return None
+        mujoco.mj_contactForce(self.model, self.data, j, self._contact_force)
+        in_world: Points = contact.frame.reshape(3, 3).T @ self._contact_force[:3]
+        return in_world if contact.flex[1] == self._flex else -in_world  # on the second side
 
     def flange_target_w_m(self) -> Points:
         """Where the servos are told to hold the flange (it sags a little under load)."""
