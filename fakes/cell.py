@@ -1,0 +1,409 @@
+"""The whole simulated cell: the plant with the fake robot, F/T sensor and camera around it.
+
+``python -m fakes.cell --scenario NAME [--rsi HOST:PORT] [--can LINK] [--camera-port PORT]
+[--realtime | --fast] [--faults SPEC] [--truth FILE] [--seconds S]``
+
+The scenario gives the cell (material, obstacles, the DLO at rest); its scripted moves are not
+played: the flange follows the fake robot, and the robot follows the RSI corrections of whoever
+answers at ``--rsi`` (the dlod daemon). The robot's base frame is the world frame in mm; its
+TCP is the flange (the sensor's face), starting where the scenario starts.
+
+- ``--realtime`` (default): the physics runs in its own thread paced to the wall clock, the
+  robot on absolute 12 ms deadlines; F/T sensor and camera on the monotonic clock.
+- ``--fast``: simulated time. The robot runs in lockstep (a cycle ends when its answer has come)
+  and each cycle advances the physics to the cycle's time; F/T sensor and camera run on
+  simulated time.
+
+An RSI run ends at a fault, a Stop, or after ``Timeout`` cycles without answers (so at once when
+nobody answers); the cell logs the pendant message and starts RSI again after ``RESTART_S``, as
+a KRL program looping over RSI_ON and RSI_OFF does. ``--can`` is ``socketcand:HOST:PORT``,
+``slcan:pty``, ``slcan:tcp:PORT`` or ``virtual:CHANNEL`` (python-can's in-process bus, for
+tests that build a :class:`Cell` themselves).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import FrameType, TracebackType
+from typing import TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fakes.camera import FakeCamera, MjpegServer, Renderer
+from fakes.faults import CellFaults, FaultSchedule, FtFault, FtFaultKind, parse_cell_faults
+from fakes.ft_sensor.device import FakeFtSensor, FtSensorConfig
+from fakes.ft_sensor.slcan import SlcanAdapter
+from fakes.ft_sensor.socketcand import SocketcandHub
+from fakes.ft_sensor.virtual import VirtualBusSensor
+from fakes.plant.truth import GroundTruth
+from fakes.robot import FakeRobot, RobotConfig, SimulatedClock, TimeMode
+from fakes.scenarios.catalog import scenarios
+from fakes.scenarios.frames import cell_camera
+from fakes.scenarios.scenario import Scenario, start
+from fakes.scene import SceneSnapshot
+
+logger = logging.getLogger("fakes.cell")
+
+PAPER_RESOLUTION = FtSensorConfig(torque_scale=0.01)
+"""An F/T board with torque noise of about 2e-5 N·m, the paper's sensor (sigma 4e-5 N·m)
+rather than the Mini45's 3e-3; it saturates near 0.2 N·m, ten times the hose's moments."""
+
+RESTART_S = 1.0  # wall time between an RSI run's end and the next RSI_ON
+BATCH_STEPS = 20  # physics steps between looks at the clock when catching up
+IDLE_S = 0.0005  # the physics thread's nap when it is on time
+WAIT_POLL_S = 0.001
+
+
+@dataclass(frozen=True)
+class CanLink:
+    """Where the F/T sensor's CAN bus is served."""
+
+    kind: str  # "socketcand", "slcan-pty", "slcan-tcp" or "virtual"
+    host: str = "127.0.0.1"
+    port: int = 0
+    channel: str = "ft"
+
+    @classmethod
+    def parse(cls, text: str) -> CanLink:
+        """``socketcand:HOST:PORT``, ``slcan:pty``, ``slcan:tcp:PORT`` or ``virtual:CHANNEL``.
+
+        :raises ValueError: for anything else.
+        """
+        parts = text.split(":")
+        try:
+            if parts[0] == "socketcand" and len(parts) == 3:
+                return cls("socketcand", parts[1], int(parts[2]))
+            if parts == ["slcan", "pty"]:
+                return cls("slcan-pty")
+            if parts[:2] == ["slcan", "tcp"] and len(parts) == 3:
+                return cls("slcan-tcp", port=int(parts[2]))
+            if parts[0] == "virtual" and len(parts) == 2 and parts[1]:
+                return cls("virtual", channel=parts[1])
+        except ValueError:
+            pass
+        raise ValueError(
+            f"CAN link {text!r} is not socketcand:HOST:PORT, slcan:pty, slcan:tcp:PORT "
+            "or virtual:CHANNEL"
+        )
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """One simulated cell; the defaults are the endpoints a dlod cell config expects."""
+
+    scenario: Scenario
+    rsi_address: tuple[str, int] = ("127.0.0.1", 49152)  # where the robot sends (the PC)
+    can: CanLink = field(default_factory=lambda: CanLink("socketcand", "127.0.0.1", 29536))
+    camera_port: int | None = 8081  # None: no camera; 0: any free port
+    realtime: bool = True
+    faults: CellFaults = field(default_factory=CellFaults)
+    ft: FtSensorConfig = PAPER_RESOLUTION
+    robot: RobotConfig = field(default_factory=RobotConfig)  # address and start pose are set
+
+
+class Cell:
+    """Plant, robot, sensor and camera of one scenario, running until closed.
+
+    ``with Cell(config) as cell:`` starts everything; ``cell.endpoints`` says where each device
+    listens; ``cell.truth`` holds every change of contacts with its scenario time.
+    """
+
+    def __init__(self, config: CellConfig, truth_out: TextIO | None = None) -> None:
+        self.config = config
+        self.truth_out = truth_out  # every change of contacts as a JSON line, if given
+        self.plant = start(config.scenario)
+        self._zero_s = self.plant.time_s
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._target = self.plant.flange_target_w_m()
+        self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
+        self._schedule = FaultSchedule(config.faults.ft)
+        self.truth: list[tuple[float, GroundTruth]] = []
+        self.late_s = 0.0  # realtime: how far the physics fell behind the wall clock, at most
+        self.robot_runs: list[list[str]] = []  # the pendant of every RSI run that ended
+        clock = time.monotonic if config.realtime else self.now_s
+        self.sensor = FakeFtSensor(self.wrench, config.ft, clock=clock)
+        self._link: SocketcandHub | SlcanAdapter | VirtualBusSensor | None = None
+        self._camera: FakeCamera | None = None
+        self._server: MjpegServer | None = None
+        self._robot: FakeRobot | None = None
+        self._threads: list[threading.Thread] = []
+        self._record(self.plant.ground_truth())
+
+    def now_s(self) -> float:
+        """Scenario time: simulated seconds since the cell started."""
+        return self.plant.time_s - self._zero_s
+
+    @property
+    def endpoints(self) -> dict[str, str]:
+        """Where each fake device can be reached."""
+        found = {"rsi": f"robot sends to {self.config.rsi_address[0]}:{self.config.rsi_address[1]}"}
+        link = self._link
+        if isinstance(link, SocketcandHub):
+            found["can"] = f"socketcand:{link.host}:{link.port} bus {link.bus}"
+        elif isinstance(link, SlcanAdapter):
+            found["can"] = f"slcan {link.channel}"
+        elif isinstance(link, VirtualBusSensor):
+            found["can"] = f"virtual:{link.channel}"
+        if self._server is not None:
+            found["camera"] = self._server.url
+        return found
+
+    def start(self) -> Cell:
+        """Start serving every device and running the physics."""
+        self._link = self._open_link()
+        if self.config.camera_port is not None:
+            camera_clock = None if self.config.realtime else _ScenarioClock(self)
+            renderer = Renderer(cell_camera())
+            self._camera = FakeCamera(self._scene, renderer, clock=camera_clock).start()
+            self._server = MjpegServer(self._camera, port=self.config.camera_port).start()
+        if self.config.realtime:
+            self._spawn(self._run_physics, "fake cell: physics")
+        self._spawn(self._run_robot, "fake cell: RSI runs")
+        return self
+
+    def close(self) -> None:
+        """Stop everything; safe to call twice."""
+        self._stop.set()
+        robot = self._robot
+        if robot is not None:
+            robot.close()
+        for thread in self._threads:
+            thread.join()
+        self._threads.clear()
+        for closable in (self._server, self._camera, self._link):
+            if closable is not None:
+                closable.close()
+        self._server = self._camera = self._link = None
+
+    def wait(self, seconds: float) -> None:
+        """Let ``seconds`` of scenario time pass (or return when the cell is closed)."""
+        end = self.now_s() + seconds
+        while self.now_s() < end and not self._stop.is_set():
+            time.sleep(WAIT_POLL_S)
+
+    def __enter__(self) -> Cell:
+        return self.start()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- physics ----------------------------------------------------------------------------
+
+    def _run_physics(self) -> None:
+        """Keep simulated time with the wall clock, catching up in batches when behind."""
+        offset = time.monotonic() - self.now_s()
+        while not self._stop.is_set():
+            due = time.monotonic() - offset
+            for _ in range(BATCH_STEPS):
+                if self.now_s() >= due:
+                    break
+                self._step()
+            self.late_s = max(self.late_s, due - self.now_s())
+            if self.now_s() >= due:
+                time.sleep(IDLE_S)
+
+    def _advance_to(self, time_s: float) -> None:
+        while self.now_s() < time_s and not self._stop.is_set():
+            self._step()
+
+    def _step(self) -> None:
+        with self._lock:
+            self.plant.command_flange(self._target)
+            self.plant.step()
+            self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
+            truth = self.plant.ground_truth()
+        if truth.contacts != self.truth[-1][1].contacts:
+            self._record(truth)
+        for fault, active in self._schedule.due(self.now_s()):
+            self._apply(fault, active)
+
+    def _record(self, truth: GroundTruth) -> None:
+        t = round(self.now_s(), 6)
+        self.truth.append((t, truth))
+        line = json.dumps({"t": t, **truth.to_dict()})
+        logger.info("truth %s", line)
+        if self.truth_out is not None:
+            self.truth_out.write(line + "\n")
+            self.truth_out.flush()
+
+    def _apply(self, fault: FtFault, active: bool) -> None:
+        logger.warning("F/T fault %s %s at %.3f s", fault, "on" if active else "off", self.now_s())
+        if fault.kind is not FtFaultKind.HANGUP:
+            fault.apply(self.sensor, active)
+        elif isinstance(self._link, SocketcandHub):
+            self._link.disconnect_clients()
+        elif isinstance(self._link, SlcanAdapter):
+            self._link.disconnect()
+
+    def wrench(self) -> tuple[float, ...]:
+        """Fx, Fy, Fz (N), Tx, Ty, Tz (N·m) on the wrist sensor now: noise-free, frame S."""
+        return self._wrench
+
+    def _scene(self) -> SceneSnapshot:
+        with self._lock:
+            return self.plant.scene()
+
+    # -- devices ----------------------------------------------------------------------------
+
+    def _open_link(self) -> SocketcandHub | SlcanAdapter | VirtualBusSensor:
+        link = self.config.can
+        if link.kind == "socketcand":
+            return SocketcandHub(self.sensor, host=link.host, port=link.port).start_in_thread()
+        if link.kind == "slcan-pty":
+            return SlcanAdapter(self.sensor, link="pty").start_in_thread()
+        if link.kind == "slcan-tcp":
+            return SlcanAdapter(self.sensor, link="tcp", port=link.port).start_in_thread()
+        return VirtualBusSensor(self.sensor, link.channel)
+
+    def _run_robot(self) -> None:
+        """RSI runs one after another, each from where the last one left the flange."""
+        first = True
+        while not self._stop.is_set():
+            robot = self._new_robot(first)
+            first = False
+            self._robot = robot
+            try:
+                robot.start()
+                while not robot.wait(0.1) and not self._stop.is_set():
+                    pass
+            finally:
+                robot.close()
+            self.robot_runs.append(robot.pendant)
+            logger.warning("RSI run ended: %s", " | ".join(robot.pendant[-3:]))
+            self._stop.wait(RESTART_S)
+
+    def _new_robot(self, first: bool) -> FakeRobot:
+        base = self.config.robot
+        x, y, z = (1000.0 * self._target).tolist()
+        config = replace(
+            base,
+            address=self.config.rsi_address,
+            start_pose=(x, y, z, *base.start_pose[3:]),
+            time_mode=TimeMode.PACED if self.config.realtime else TimeMode.LOCKSTEP,
+            faults=self.config.faults.robot if first else (),
+        )
+        clock = None if self.config.realtime else SimulatedClock(self.now_s())
+        return FakeRobot(config, on_tcp=self._on_tcp, clock=clock)
+
+    def _on_tcp(self, time_s: float, tcp_base_mm: NDArray[np.float64]) -> None:
+        target = np.asarray(tcp_base_mm, dtype=float) / 1000.0
+        if not np.all(np.isfinite(target)):
+            return
+        self._target = target
+        if not self.config.realtime:
+            self._advance_to(time_s)
+
+    def _spawn(self, target: Callable[[], None], name: str) -> None:
+        thread = threading.Thread(target=self._guarded, args=(target,), name=name, daemon=True)
+        self._threads.append(thread)
+        thread.start()
+
+    def _guarded(self, target: Callable[[], None]) -> None:
+        try:
+            target()
+        except Exception:
+            logger.exception(
+                "fake cell: %s failed; the cell stops", threading.current_thread().name
+            )
+            self._stop.set()
+
+
+class _ScenarioClock:
+    """The fake camera's clock on scenario time (for ``--fast``)."""
+
+    def __init__(self, cell: Cell) -> None:
+        self._cell = cell
+
+    def now_s(self) -> float:
+        return self._cell.now_s()
+
+    def wait_until(self, deadline_s: float, stop: threading.Event) -> bool:
+        while self._cell.now_s() < deadline_s:
+            if stop.wait(WAIT_POLL_S):
+                return False
+        return True
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the cell until interrupted (or for ``--seconds``); the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    found = scenarios()
+    if args.scenario not in found:
+        parser.error(f"no scenario {args.scenario!r}; `python -m fakes.scenarios list` names them")
+    try:
+        config = CellConfig(
+            scenario=found[args.scenario],
+            rsi_address=_address(args.rsi),
+            can=CanLink.parse(args.can),
+            camera_port=None if args.camera_port < 0 else args.camera_port,
+            realtime=not args.fast,
+            faults=parse_cell_faults(args.faults),
+        )
+    except ValueError as error:
+        parser.error(str(error))
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    truth_out = args.truth.open("w") if args.truth else contextlib.nullcontext(None)
+    with truth_out as truth_file, Cell(config, truth_file) as cell:
+        for device, where in cell.endpoints.items():
+            sys.stdout.write(f"{device}: {where}\n")
+        sys.stdout.flush()
+        while not stop.is_set() and (args.seconds is None or cell.now_s() < args.seconds):
+            stop.wait(0.05)
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m fakes.cell", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument(
+        "--scenario", required=True, help="a name from `python -m fakes.scenarios list`"
+    )
+    parser.add_argument("--rsi", default="127.0.0.1:49152", help="HOST:PORT the robot sends to")
+    parser.add_argument(
+        "--can", default="socketcand:127.0.0.1:29536", help="where the F/T bus is served"
+    )
+    parser.add_argument("--camera-port", type=int, default=8081, help="MJPEG port; -1: no camera")
+    pace = parser.add_mutually_exclusive_group()
+    pace.add_argument("--realtime", action="store_true", help="paced to the wall clock (default)")
+    pace.add_argument("--fast", action="store_true", help="simulated time, robot in lockstep")
+    parser.add_argument("--faults", default="", help="fault spec, see fakes/faults.py")
+    parser.add_argument("--truth", type=Path, help="also write the ground truth here (JSON lines)")
+    parser.add_argument("--seconds", type=float, help="stop after this much scenario time")
+    return parser
+
+
+def _address(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"address {text!r} is not HOST:PORT")
+    return host, int(port)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

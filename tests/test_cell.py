@@ -1,0 +1,224 @@
+"""The whole fake cell with real clients: an RSI driver written by hand, python-can, OpenCV."""
+
+from __future__ import annotations
+
+import re
+import socket
+import struct
+import subprocess
+import sys
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+import can
+import cv2
+
+from fakes.cell import CanLink, Cell, CellConfig
+from fakes.faults import FaultSchedule, FtFault, FtFaultKind, parse_cell_faults
+from fakes.ft_sensor.device import Opcode
+from fakes.robot import SendFaultKind
+from fakes.scenarios.catalog import scenarios
+
+IPOC = re.compile(rb"<IPOC>([^<]*)</IPOC>")
+RIST = re.compile(rb'<RIst X="([^"]+)" Y="([^"]+)" Z="([^"]+)"')
+COME_S = 5.0
+
+
+class RsiDriver:
+    """The PC side of RSI, by hand: read ``<Rob>``, answer each with a Z correction."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(COME_S)
+        self.address = self.sock.getsockname()
+
+    def exchange(self, cycles: int, z_mm: float = 0.0) -> list[np.ndarray]:
+        """Answer ``cycles`` datagrams with RKorr Z = ``z_mm``; the RIst X, Y, Z they carried."""
+        poses = []
+        for _ in range(cycles):
+            data, source = self.sock.recvfrom(65535)
+            ipoc = IPOC.search(data)
+            assert ipoc is not None, data
+            pose = RIST.search(data)
+            if pose is not None:  # the RSI 2 empty first frame has none
+                poses.append(np.array([float(v) for v in pose.groups()]))
+            reply = (
+                f'<Sen Type="ImFree"><EStr>test</EStr><RKorr X="0.0000" Y="0.0000" '
+                f'Z="{z_mm:.4f}" A="0.0000" B="0.0000" C="0.0000"/>'
+                f"<IPOC>{ipoc[1].decode()}</IPOC></Sen>"
+            )
+            self.sock.sendto(reply.encode(), source)
+        return poses
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class FtHost:
+    """A host of the F/T board: calibration read over CAN, gauges converted, tared."""
+
+    def __init__(self, bus: can.BusABC) -> None:
+        self.bus = bus
+        self.ask(Opcode.SET_CALIBRATION, b"\x00")
+        rows = [self.ask(Opcode.READ_MATRIX_ROW, bytes([r]), 3) for r in range(6)]
+        self.matrix = np.array(
+            [[x for m in row for x in struct.unpack(">ff", m.data)] for row in rows]
+        )
+        cpf, cpt = struct.unpack(">II", self.ask(Opcode.READ_COUNTS_PER_UNIT)[0].data)
+        self.counts = np.array([cpf] * 3 + [cpt] * 3, dtype=float)
+        self.bias = np.zeros(6)
+
+    def ask(self, opcode: int, data: bytes = b"", replies: int = 1) -> list[can.Message]:
+        self.bus.send(
+            can.Message(arbitration_id=(0x20 << 4) | opcode, is_extended_id=False, data=data)
+        )
+        frames = []
+        for _ in range(replies):
+            msg = self.bus.recv(COME_S)
+            assert msg is not None, f"no reply to opcode {opcode:#x}"
+            frames.append(msg)
+        return frames
+
+    def gauges(self) -> np.ndarray:
+        first, second = self.ask(Opcode.READ_GAUGES, replies=2)
+        _, sg0, sg2, sg4 = struct.unpack(">Hhhh", first.data)
+        sg1, sg3, sg5 = struct.unpack(">hhh", second.data)
+        return np.array([sg0, sg1, sg2, sg3, sg4, sg5], dtype=float)
+
+    def tare(self, samples: int = 50) -> None:
+        self.bias = np.mean([self.gauges() for _ in range(samples)], axis=0)
+
+    def wrench_change(self, samples: int = 50) -> np.ndarray:
+        loaded = np.mean([self.gauges() for _ in range(samples)], axis=0)
+        change: np.ndarray = self.matrix @ (loaded - self.bias) / self.counts
+        return change
+
+
+@pytest.fixture
+def driver() -> Iterator[RsiDriver]:
+    rsi = RsiDriver()
+    yield rsi
+    rsi.close()
+
+
+def test_the_robot_drives_the_plant_and_the_sensor_feels_the_contact(driver):
+    # the hose's arch raised 4 mm into a face above it, through RSI corrections in lockstep
+    scenario = scenarios()["arch-onto-ceiling"]
+    config = CellConfig(
+        scenario, driver.address, CanLink.parse("socketcand:127.0.0.1:0"), None, realtime=False
+    )
+    with Cell(config) as cell:
+        hub = cell.endpoints["can"].split()[0].split(":")
+        with can.Bus(interface="socketcand", host=hub[1], port=int(hub[2]), channel="can0") as bus:
+            host = FtHost(bus)
+            start = driver.exchange(50)
+            host.tare()
+            at_rest = np.array(cell.wrench())
+            driver.exchange(100, z_mm=0.04)  # 4 mm up at 3.3 mm/s
+            end = driver.exchange(150)
+            felt = host.wrench_change()
+            change = np.array(cell.wrench()) - at_rest
+    assert start[0] == pytest.approx([0.0, 0.0, 300.0], abs=1e-3)
+    assert end[-1] - start[0] == pytest.approx([0.0, 0.0, 4.0], abs=0.05)
+    assert cell.plant.flange_target_w_m() == pytest.approx(end[-1] / 1000.0, abs=1e-5)
+    states = [truth.to_dict()["state"] for _, truth in cell.truth]
+    assert states[0] == "N"
+    assert states[-1] == "E/F"
+    assert abs(change[4]) > 1e-3  # the face pushes the arch down: a moment about y
+    assert felt[3:] == pytest.approx(change[3:], abs=2e-4)  # noise ~2e-5 N·m per sample
+    assert felt[:3] == pytest.approx(change[:3], abs=0.1)  # ~0.1 N per sample
+
+
+def test_realtime_cell_streams_frames_and_keeps_sending(driver):
+    scenario = scenarios()["end-onto-face"]
+    config = CellConfig(scenario, driver.address, CanLink.parse("virtual:cell-test"), 0)
+    with Cell(config) as cell:
+        capture = cv2.VideoCapture(cell.endpoints["camera"])
+        try:
+            ok, frame = capture.read()
+        finally:
+            capture.release()
+        poses = driver.exchange(40)
+        cell.wait(0.2)
+    assert ok
+    assert frame.shape == (480, 640, 3)
+    assert len(poses) == 40
+    assert poses[0] == pytest.approx([0.0, 0.0, 300.0], abs=1e-3)
+    assert cell.now_s() > 0.4  # 40 cycles of 12 ms passed in simulated time too
+
+
+def test_a_scheduled_silence_of_the_sensor_is_felt_on_the_bus():
+    scenario = scenarios()["end-onto-face"]
+    faults = parse_cell_faults("ft.silent@0.1:0.3")
+    config = CellConfig(
+        scenario, ("127.0.0.1", 9), CanLink.parse("virtual:cell-silence"), None, faults=faults
+    )
+    with Cell(config) as cell, can.Bus(interface="virtual", channel="cell-silence") as bus:
+        request = can.Message(arbitration_id=0x200, is_extended_id=False)
+        cell.wait(0.15)
+        bus.send(request)
+        silent = bus.recv(0.1)
+        cell.wait(0.4)
+        bus.send(request)
+        answered = bus.recv(COME_S)
+    assert silent is None
+    assert answered is not None
+
+
+def test_fault_spec_splits_robot_and_sensor_faults():
+    faults = parse_cell_faults("drop@100:5, ft.bias=500@2.5, ft.status=0x0004@1:0.5")
+    assert [f.kind for f in faults.robot] == [SendFaultKind.DROP]
+    assert faults.ft == (
+        FtFault(FtFaultKind.BIAS, 2.5, None, 500.0),
+        FtFault(FtFaultKind.STATUS, 1.0, 0.5, 4.0),
+    )
+
+
+@pytest.mark.parametrize(
+    "spec",
+    ["ft.silent", "ft.bias@1", "ft.silent=3@1", "ft.hangup@1:2", "ft.melt@1", "ft.status=zz@1"],
+)
+def test_fault_spec_errors_name_the_item(spec):
+    with pytest.raises(ValueError, match=re.escape(spec)):
+        parse_cell_faults(spec)
+
+
+def test_fault_schedule_starts_and_ends_in_time_order():
+    early = FtFault(FtFaultKind.SILENT, 1.0, 0.5)
+    late = FtFault(FtFaultKind.DROP_SECOND, 1.2)
+    schedule = FaultSchedule((late, early))
+    assert schedule.due(0.9) == []
+    assert schedule.due(1.3) == [(early, True), (late, True)]
+    assert schedule.due(2.0) == [(early, False)]
+    assert schedule.due(9.0) == []
+
+
+def test_command_line_prints_the_endpoints_and_stops(tmp_path):
+    truth = tmp_path / "truth.jsonl"
+    done = subprocess.run(
+        [
+            sys.executable, "-m", "fakes.cell", "--scenario", "end-onto-face", "--fast",
+            "--rsi", "127.0.0.1:9", "--can", "socketcand:127.0.0.1:0", "--camera-port", "0",
+            "--seconds", "0.05", "--truth", str(truth),
+        ],
+        capture_output=True, text=True, timeout=300, check=True,
+    )  # fmt: skip
+    lines = dict(line.split(": ", 1) for line in done.stdout.splitlines())
+    assert lines["rsi"] == "robot sends to 127.0.0.1:9"
+    assert lines["can"].startswith("socketcand:127.0.0.1:")
+    assert lines["camera"].startswith("http://127.0.0.1:")
+    assert truth.read_text().startswith('{"t": 0.0, "state": "N"')
+
+
+def test_command_line_refuses_a_bad_link():
+    done = subprocess.run(
+        [sys.executable, "-m", "fakes.cell", "--scenario", "end-onto-face", "--can", "can0"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert "can0" in done.stderr
