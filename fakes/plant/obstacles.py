@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -30,7 +31,7 @@ class Part:
     faces: Faces
     box_half_m: tuple[float, float, float] | None = None  # set for axis-aligned boxes
 
-    @property
+    @cached_property
     def planes(self) -> tuple[Points, Points]:
         """Outward unit normals (f, 3) and offsets (f,): a surface point has n . x = d."""
         normals, offsets = [], []
