@@ -60,6 +60,16 @@ class Obstacle:
         """Kind and name (``E1``) of the primitive where these faces of the part meet: the one
         with the fewest faces among those on all of them (two faces that meet only in a vertex,
         or three of a pyramid's four at its apex, are that vertex)."""
+        known = self._primitives.get((part.name, faces))
+        if known is None:
+            known = self._primitives[(part.name, faces)] = self._look_up(part, faces)
+        return known
+
+    @cached_property
+    def _primitives(self) -> dict[tuple[str, frozenset[int]], tuple[ObstaclePrimitive, str]]:
+        return {}  # what primitive() found, by part and faces
+
+    def _look_up(self, part: Part, faces: frozenset[int]) -> tuple[ObstaclePrimitive, str]:
         on_all = [key for (name, key) in self.names if name == part.name and key >= faces]
         if not on_all:  # not on the part's surface; cannot happen for a contact
             raise ValueError(f"{self.name}.{part.name} has no primitive on faces {sorted(faces)}")

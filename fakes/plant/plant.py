@@ -83,15 +83,18 @@ class Plant:
         sensor. (Weight and inertia of the DLO are in the sensors already: its vertices are
         bodies inside the tool.)
         """
-        force = -self.data.sensordata[self._force : self._force + 3]
-        torque = -self.data.sensordata[self._torque : self._torque + 3]
+        wrench: Points = -np.concatenate(
+            [
+                self.data.sensordata[self._force : self._force + 3],
+                self.data.sensordata[self._torque : self._torque + 3],
+            ]
+        )
         origin = self.data.site_xpos[self._site]
         for j in range(self.data.ncon):
             on_dlo = self._force_on_dlo(j)
             if on_dlo is not None:
-                force = force + on_dlo
-                torque = torque + np.cross(self.data.contact[j].pos - origin, on_dlo)
-        wrench: Points = np.concatenate([force, torque])
+                (fx, fy, fz), (rx, ry, rz) = on_dlo, self.data.contact[j].pos - origin
+                wrench += (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
         return wrench
 
     def _force_on_dlo(self, j: int) -> Points | None:
