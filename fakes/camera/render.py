@@ -23,6 +23,8 @@ from fakes.camera.texture import gain_map, table_texture
 from fakes.scene import ConvexPart, SceneSnapshot
 
 _DRIFT_RATIOS = (1.0, 2.37, 1.61)  # periods of the gain's two terms and of the offset, relative
+_NOISE_IMAGES = 4  # noise images drawn once per renderer, each padded by _NOISE_PAD pixels
+_NOISE_PAD = 64
 _SUPERSAMPLING = 3  # obstacles are drawn on a 3 x 3 finer grid and averaged: anti-aliased edges
 
 
@@ -101,6 +103,7 @@ class Renderer:
         )
         self._phases = np.random.default_rng([config.seed, 3]).uniform(0.0, 2 * math.pi, 3)
         self._backdrop: _Backdrop | None = None
+        self._noise_images: list[Image] | None = None
 
     def render(self, scene: SceneSnapshot) -> Rendering:
         """The frame, the reference frame and the ground truth of one snapshot."""
@@ -202,13 +205,28 @@ class Renderer:
     def _expose(self, signal: Image, sigma: Image, time_s: float, stream: int) -> NDArray[np.uint8]:
         """Drift, noise, rounding and saturation to 8-bit grey levels."""
         gain, offset = self.illumination(time_s)
-        noise = np.zeros_like(signal)
         if self.config.read_noise > 0 or self.config.shot_noise > 0:
-            cv2.setRNGSeed(self._noise_seed(time_s, stream))  # OpenCV's RNG is per thread
-            cv2.randn(noise.reshape(noise.shape[0], -1), np.zeros(1), np.ones(1))
-            cv2.multiply(noise, sigma, dst=noise)
+            noise = self._unit_noise(signal.shape, time_s, stream) * sigma
+        else:
+            noise = np.zeros_like(signal)
         frame = cv2.addWeighted(signal, gain, noise, 1.0, offset, dtype=cv2.CV_8U)
         return np.asarray(frame, dtype=np.uint8)
+
+    def _unit_noise(self, shape: tuple[int, ...], time_s: float, stream: int) -> Image:
+        """Standard normal noise of one exposure: a window at a random offset into one of a few
+        noise images drawn once. Drawing 0.9 million normals took 3.6 ms, half of a frame; a
+        window costs nothing, and two exposures share a pixel's noise only if they pick the
+        same image and offset (1 in 16384)."""
+        padded = (shape[0] + _NOISE_PAD, shape[1] + _NOISE_PAD, *shape[2:])
+        if self._noise_images is None or self._noise_images[0].shape != padded:
+            rng = np.random.default_rng([self.config.seed, 5])
+            self._noise_images = [
+                rng.standard_normal(padded, dtype=np.float32) for _ in range(_NOISE_IMAGES)
+            ]
+        pick = np.random.default_rng(self._noise_seed(time_s, stream))
+        image, dy, dx = pick.integers((_NOISE_IMAGES, _NOISE_PAD, _NOISE_PAD))
+        window: Image = self._noise_images[image][dy : dy + shape[0], dx : dx + shape[1]]
+        return window
 
     def _noise_seed(self, time_s: float, stream: int) -> int:
         microseconds = round(time_s * 1e6) % (1 << 63)
