@@ -10,8 +10,11 @@ the config (with its seed) and the snapshot, scene time included.
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -63,10 +66,16 @@ class Rendering:
 
     time_s: float  # scene time of the snapshot
     image_bgr: NDArray[np.uint8]  # (height, width, 3)
-    reference_bgr: NDArray[np.uint8]  # the same instant without the DLO, its own sensor noise
     mask: NDArray[np.uint8]  # (height, width): 255 where the DLO is seen, not hidden behind
     centreline_px: PixelPoints  # (n, 2) the snapshot's centre-line points projected; NaN behind
     centreline_visible: NDArray[np.bool_]  # (n,) in the image and not hidden by an obstacle
+    expose_reference: Callable[[], NDArray[np.uint8]] = field(repr=False, compare=False)
+
+    @cached_property
+    def reference_bgr(self) -> NDArray[np.uint8]:
+        """The same instant without the DLO, with its own sensor noise; exposed when first
+        asked for (a stream has no use for it, and it costs a third of a frame)."""
+        return self.expose_reference()
 
 
 @dataclass(frozen=True)
@@ -115,23 +124,23 @@ class Renderer:
             self.config.dlo_bgr,
             self._lighting,
         )
-        signal, sigma = backdrop.exposed, backdrop.noise_sigma
         mask = np.zeros((self.camera.height_px, self.camera.width_px), np.uint8)
+        image = self._expose(backdrop.exposed, backdrop.noise_sigma, scene.time_s, stream=0)
         if tube is not None:
             visible = tube.depth_m < backdrop.depth_m[tube.region]
             mask[tube.region][tube.inside & visible] = 255
-            signal, sigma = signal.copy(), sigma.copy()
-            self._composite(signal, sigma, backdrop, tube, visible)
+            inner, signal, sigma = self._composite(backdrop, tube, visible)
+            image[inner] = self._expose(signal, sigma, scene.time_s, stream=0, window=inner)
         centreline_px, centreline_visible = self._centreline(scene, backdrop)
         return Rendering(
             time_s=scene.time_s,
-            image_bgr=self._expose(signal, sigma, scene.time_s, stream=0),
-            reference_bgr=self._expose(
-                backdrop.exposed, backdrop.noise_sigma, scene.time_s, stream=1
-            ),
+            image_bgr=image,
             mask=mask,
             centreline_px=centreline_px,
             centreline_visible=centreline_visible,
+            expose_reference=functools.partial(
+                self._expose, backdrop.exposed, backdrop.noise_sigma, scene.time_s, 1
+            ),
         )
 
     def illumination(self, time_s: float) -> tuple[float, float]:
@@ -168,25 +177,20 @@ class Renderer:
         return radiance, depth
 
     def _composite(
-        self,
-        signal: Image,
-        sigma: Image,
-        backdrop: _Backdrop,
-        tube: TubeLayer,
-        visible: NDArray[np.bool_],
-    ) -> None:
-        """Lay the tube over the backdrop, blur and expose its neighbourhood into signal, sigma."""
+        self, backdrop: _Backdrop, tube: TubeLayer, visible: NDArray[np.bool_]
+    ) -> tuple[tuple[slice, slice], Image, Image]:
+        """Lay the tube over the backdrop and blur: the tube's neighbourhood, its signal and
+        its noise level (the rest of the frame is the backdrop's)."""
         margin = self._blur_margin_px()
         rows, cols = tube.region
-        outer = _grow(rows, cols, 2 * margin, signal.shape)
-        inner = _grow(rows, cols, margin, signal.shape)
+        outer = _grow(rows, cols, 2 * margin, backdrop.exposed.shape)
+        inner = _grow(rows, cols, margin, backdrop.exposed.shape)
         patch = backdrop.radiance[outer].copy()
         in_patch = _inside(rows, cols, outer)
         alpha = (tube.coverage * visible)[..., None]
         patch[in_patch] = alpha * tube.colour + (1.0 - alpha) * patch[in_patch]
         exposed = self._blur(patch)[_inside(*inner, outer)] * self._gain[inner]
-        signal[inner] = exposed
-        sigma[inner] = self._noise_sigma(exposed)
+        return inner, exposed, self._noise_sigma(exposed)
 
     def _blur(self, radiance: Image) -> Image:
         sigma = self.config.blur_sigma_px
@@ -202,11 +206,21 @@ class Renderer:
         variance = config.read_noise**2 + config.shot_noise * np.maximum(exposed, 0.0)
         return np.sqrt(variance).astype(np.float32)
 
-    def _expose(self, signal: Image, sigma: Image, time_s: float, stream: int) -> NDArray[np.uint8]:
-        """Drift, noise, rounding and saturation to 8-bit grey levels."""
+    def _expose(
+        self,
+        signal: Image,
+        sigma: Image,
+        time_s: float,
+        stream: int,
+        window: tuple[slice, slice] | None = None,
+    ) -> NDArray[np.uint8]:
+        """Drift, noise, rounding and saturation to 8-bit grey levels; ``window``: the signal
+        is this part of the frame (and gets that part's noise)."""
         gain, offset = self.illumination(time_s)
         if self.config.read_noise > 0 or self.config.shot_noise > 0:
-            noise = self._unit_noise(signal.shape, time_s, stream) * sigma
+            width, height = self.camera.size
+            noise = self._unit_noise((height, width, 3), time_s, stream)
+            noise = (noise if window is None else noise[window]) * sigma
         else:
             noise = np.zeros_like(signal)
         frame = cv2.addWeighted(signal, gain, noise, 1.0, offset, dtype=cv2.CV_8U)

@@ -12,6 +12,7 @@ host that reads them over the wire gets exactly the matrix the fake inverts.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +45,7 @@ class Calibration:
     counts_per_force: int
     counts_per_torque: int
 
-    @property
+    @cached_property
     def counts_per_unit(self) -> FloatArray:
         """CpF three times, then CpT three times: the divisor of each wrench row."""
         return np.repeat([float(self.counts_per_force), float(self.counts_per_torque)], 3)
@@ -55,9 +56,12 @@ class Calibration:
 
     def gauges(self, wrench: FloatArray) -> FloatArray:
         """The gauge counts (before bias, noise and rounding) that read as this wrench."""
-        return np.asarray(
-            np.linalg.solve(self.matrix, wrench * self.counts_per_unit), dtype=np.float64
-        )
+        return np.asarray(self._inverse @ (wrench * self.counts_per_unit), dtype=np.float64)
+
+    @cached_property
+    def _inverse(self) -> FloatArray:
+        """The matrix inverted once: a reading at 1 kHz should not solve a system each time."""
+        return np.asarray(np.linalg.inv(self.matrix), dtype=np.float64)
 
 
 def make_calibration(
