@@ -6,7 +6,7 @@ line, reference frame). :class:`FakeCamera` renders a scene source at 25 Hz on a
 process; :class:`MjpegServer` serves it as an MJPEG stream over HTTP on 127.0.0.1::
 
     renderer = Renderer(PinholeCamera().looking_at((0, -0.5, 0.36), (0, 0, 0.08)))
-    with FakeCamera(plant.snapshot, renderer) as camera, MjpegServer(camera) as server:
+    with FakeCamera(plant.scene, renderer) as camera, MjpegServer(camera) as server:
         capture = cv2.VideoCapture(server.url)
 """
 
