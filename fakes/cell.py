@@ -60,8 +60,6 @@ PAPER_RESOLUTION = FtSensorConfig(torque_scale=0.01)
 rather than the Mini45's 3e-3; it saturates near 0.2 N·m, ten times the hose's moments."""
 
 RESTART_S = 1.0  # wall time between an RSI run's end and the next RSI_ON
-BATCH_STEPS = 20  # physics steps between looks at the clock when catching up
-IDLE_S = 0.0005  # the physics thread's nap when it is on time
 WAIT_POLL_S = 0.001
 
 
@@ -207,17 +205,16 @@ class Cell:
     # -- physics ----------------------------------------------------------------------------
 
     def _run_physics(self) -> None:
-        """Keep simulated time with the wall clock, catching up in batches when behind."""
+        """Keep simulated time with the wall clock: each step at its time, steps back to back
+        while behind."""
         offset = time.monotonic() - self.now_s()
         while not self._stop.is_set():
-            due = time.monotonic() - offset
-            for _ in range(BATCH_STEPS):
-                if self.now_s() >= due:
-                    break
-                self._step()
-            self.late_s = max(self.late_s, due - self.now_s())
-            if self.now_s() >= due:
-                time.sleep(IDLE_S)
+            ahead = self.now_s() + offset - time.monotonic()
+            if ahead > 0:
+                time.sleep(ahead)
+            else:
+                self.late_s = max(self.late_s, -ahead)
+            self._step()
 
     def _advance_to(self, time_s: float) -> None:
         while self.now_s() < time_s and not self._stop.is_set():

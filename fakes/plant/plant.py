@@ -10,6 +10,7 @@ from fakes.plant.obstacles import Obstacle, Part
 from fakes.plant.truth import GroundTruth, RawContact, classify
 from fakes.scene import Points, SceneSnapshot
 
+NO_CONTACT = GroundTruth(frozenset())
 END_CAP_FACTOR = 1.5
 """A contact within this many DLO radii (half-widths for a strip) of the tip is at the free end."""
 
@@ -149,6 +150,8 @@ class Plant:
 
     def ground_truth(self) -> GroundTruth:
         """The classified contacts now."""
+        if self.data.ncon == 0:
+            return NO_CONTACT
         points = self.dlo_points_w_m()
         return classify(self.raw_contacts(), points[-1], self._end_cap_m, len(points) - 2)
 
