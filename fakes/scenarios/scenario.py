@@ -44,7 +44,7 @@ class Scenario:
     material: Material
     obstacles: tuple[Obstacle, ...]
     moves: tuple[Move, ...]
-    expected: tuple[str, ...]  # the settled sequence of states, e.g. ("N", "V/F")
+    expected: tuple[str, ...]  # settled states ("N", "V/F"); for the task contact expressions
     pitch_deg: float = 0.0
     note: str = ""  # how the experiment works, for fakes/README.md
 
@@ -253,8 +253,3 @@ def _pace(deadline: float) -> None:
 def _name(truth: GroundTruth) -> str:
     state = truth.state
     return state.value if state is not None else "double"
-
-
-def parse_row(row: str) -> Sequence[str]:
-    """``"V/F->V/E->N"`` as its states."""
-    return row.split("->")
