@@ -305,46 +305,51 @@ def _primitives(part: Part) -> list[frozenset[int]]:
 
 @dataclass(frozen=True)
 class GrooveGeometry:
-    """The U-groove of the paper's task (section 2.3), running along x.
+    """The U-groove of the paper's task (section 2.3): two walls on a base plate, along an axis.
 
-    Two walls stand on a base plate; the channel between them is ``width_m`` wide. See
-    fakes/README.md for the picture and how the task's primitives are placed.
+    The axis runs along world x turned by ``yaw_deg`` about the vertical (counter-clockwise seen
+    from above). In the groove's own frame (x along the axis, y to its left) the near wall stands
+    at y < 0 and the far wall at y > 0, with the channel, ``width_m`` wide, between them.
+    ``centre_w_m`` is the middle of the channel floor (the top of the base plate). The groove task
+    (``fakes/scenarios/groove.py``) turns it so that the hose crosses it obliquely.
     """
 
     centre_w_m: tuple[float, float, float] = (0.20, 0.0, 0.0)  # top of the base plate, mid-channel
     length_m: float = 0.20
-    width_m: float = 0.012  # twice the hose's diameter
-    wall_height_m: float = 0.020
+    width_m: float = 0.016  # the 6 mm hose has 5 mm on either side
+    wall_height_m: float = 0.012
     wall_thickness_m: float = 0.006
     base_thickness_m: float = 0.010
+    yaw_deg: float = 0.0
 
 
 def groove(name: str = "groove", geometry: GrooveGeometry | None = None) -> Obstacle:
-    """The U-groove: base plate and two walls, with the task's E1, E2, E3, F1 and F2.
+    """The U-groove: base plate and two walls (convex boxes), with the task's E1, E2, E3, F1, F2.
 
-    E1 is the top edge of the near wall (y < 0) on the channel side, E2 the same edge of the
-    far wall, E3 the top outer edge of the near wall; F1 is the near wall's inner face (towards
-    the channel), F2 the channel floor (the base plate's top face between the walls).
+    In the groove's frame, E1 is the top edge of the near wall (y < 0) on the channel side, E2
+    the same edge of the far wall, E3 the top outer edge of the near wall (away from the
+    channel); F1 is the near wall's inner face (towards the channel), F2 the channel floor (the
+    base plate's top face, between the walls). Turned by ``yaw_deg``, the boxes are convex
+    meshes; along world x they stay MuJoCo boxes.
     """
     g = geometry or GrooveGeometry()
-    cx, cy, cz = g.centre_w_m
+    centre = np.asarray(g.centre_w_m, dtype=float)
+    yaw = math.radians(g.yaw_deg)
     half_length = g.length_m / 2
     outer = g.width_m / 2 + g.wall_thickness_m
-    base = _box_part(
-        name,
-        "base",
-        np.array([cx, cy, cz - g.base_thickness_m / 2]),
-        np.array([half_length, outer, g.base_thickness_m / 2]),
-    )
     wall_y = g.width_m / 2 + g.wall_thickness_m / 2
-    half_wall = np.array([half_length, g.wall_thickness_m / 2, g.wall_height_m / 2])
-    near = _box_part(
-        name, "near_wall", np.array([cx, cy - wall_y, cz + g.wall_height_m / 2]), half_wall
+    half_wall = (half_length, g.wall_thickness_m / 2, g.wall_height_m / 2)
+    # (part, centre in the groove frame, half-sizes)
+    boxes = (
+        ("base", (0.0, 0.0, -g.base_thickness_m / 2), (half_length, outer, g.base_thickness_m / 2)),
+        ("near_wall", (0.0, -wall_y, g.wall_height_m / 2), half_wall),
+        ("far_wall", (0.0, wall_y, g.wall_height_m / 2), half_wall),
     )
-    far = _box_part(
-        name, "far_wall", np.array([cx, cy + wall_y, cz + g.wall_height_m / 2]), half_wall
+    parts = tuple(
+        _turned_box_part(name, part, centre + _turn(np.asarray(offset), yaw), np.asarray(half), yaw)
+        for part, offset, half in boxes
     )
-    # box faces: 0 -x, 1 +x, 2 -y, 3 +y, 4 -z, 5 +z
+    # box faces: 0 -x, 1 +x, 2 -y, 3 +y, 4 -z, 5 +z (in the groove frame)
     fixed = {
         ("near_wall", frozenset({3, 5})): "E1",
         ("far_wall", frozenset({2, 5})): "E2",
@@ -352,4 +357,23 @@ def groove(name: str = "groove", geometry: GrooveGeometry | None = None) -> Obst
         ("near_wall", frozenset({3})): "F1",
         ("base", frozenset({5})): "F2",
     }
-    return _numbered(name, (base, near, far), fixed)
+    return _numbered(name, parts, fixed)
+
+
+def _turn(vector: Points, yaw: float) -> Points:
+    """The vector turned by ``yaw`` (rad) about the vertical."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    turned: Points = np.array(
+        [c * vector[0] - s * vector[1], s * vector[0] + c * vector[1], vector[2]]
+    )
+    return turned
+
+
+def _turned_box_part(body: str, name: str, centre: Points, half: Points, yaw: float) -> Part:
+    """A box turned by ``yaw`` about the vertical, its vertices and faces numbered as
+    :func:`_box_part` numbers them in the box's own frame (an axis-aligned box when not turned)."""
+    if yaw == 0.0:
+        return _box_part(body, name, centre, half)
+    box = _box_part(body, name, np.zeros(3), half)
+    vertices = np.array([centre + _turn(v, yaw) for v in box.vertices_w_m])
+    return Part(body, name, vertices, box.faces)
