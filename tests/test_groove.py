@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 import pytest
 
 pytest.importorskip("mujoco")
 
-from dlod.contact import Contact, ObstaclePrimitive, parse_contact_expression
+from dlod.contact import ObstaclePrimitive
 from fakes.plant.materials import HOSE
 from fakes.plant.obstacles import GrooveGeometry, Obstacle, Part, groove
 from fakes.plant.truth import PLANE_TOLERANCE_M
@@ -30,30 +29,12 @@ def task_run() -> ScenarioRun:
     return run(groove_task())
 
 
-def follows(sets: Sequence[frozenset[Contact]], expressions: Sequence[str]) -> bool:
-    """Whether the sets match the expressions one after another, each for one or more sets
-    (what ``ScenarioRun.follows`` documents), trying every way to split the sets."""
-    steps = [parse_contact_expression(text) for text in expressions]
-    at = {-1}
-    for contacts in sets:
-        at = {
-            j for i in at for j in (i, i + 1) if 0 <= j < len(steps) and steps[j].matches(contacts)
-        }
-    return len(steps) - 1 in at
-
-
 def test_the_task_produces_its_sequence(task_run):
     settled = [truth.contacts for truth in task_run.settled()]
-    assert follows(settled, EXPECTED), [sorted(map(str, s)) for s in settled]
-    assert follows(settled, task_run.scenario.expected)
+    assert task_run.follows(EXPECTED), [sorted(map(str, s)) for s in settled]
     assert [len(s) for s in settled] == [0, 1, 2, 1]  # E1, then E1 and E3, then E3 alone
 
 
-@pytest.mark.xfail(
-    reason="ScenarioRun.follows stays on a step while its expression still matches, so it "
-    "never moves from E/E1 to E/E1 & (E/E2 | E/E3), which every set of the later step matches",
-    strict=False,
-)
 def test_scenario_follows_accepts_the_task(task_run):
     assert task_run.follows(task_run.scenario.expected)
 

@@ -96,18 +96,20 @@ class ScenarioRun:
         return [n for j, n in enumerate(names) if j == 0 or n != names[j - 1]]
 
     def follows(self, expressions: Sequence[str], min_dwell_s: float = MIN_DWELL_S) -> bool:
-        """Whether the settled contact sets match the contact expressions one after another
-        (``"N"``, ``"E/E1"``, ``"E/E1 & (E/E2 | E/E3)"``), each for one or more sets."""
+        """Whether the settled contact sets, in order, split into runs that match the contact
+        expressions one after another (``"N"``, ``"E/E1"``, ``"E/E1 & (E/E2 | E/E3)"``), each
+        expression at least one set. A set may match two neighbouring expressions (every set
+        that matches ``E/E1 & E/E3`` matches ``E/E1``), so every split is tried."""
         steps = [parse_contact_expression(text) for text in expressions]
-        at = -1
-        for truth in self.settled(min_dwell_s):
-            if at >= 0 and steps[at].matches(truth.contacts):
-                continue
-            if at + 1 < len(steps) and steps[at + 1].matches(truth.contacts):
-                at += 1
-                continue
+        sets = [truth.contacts for truth in self.settled(min_dwell_s)]
+        if not steps or not sets or not steps[0].matches(sets[0]):
             return False
-        return at == len(steps) - 1
+        at = {0}  # the steps the sets so far can end in
+        for contacts in sets[1:]:
+            stay = {j for j in at if steps[j].matches(contacts)}
+            advance = {j + 1 for j in at if j + 1 < len(steps) and steps[j + 1].matches(contacts)}
+            at = stay | advance
+        return len(steps) - 1 in at
 
     def write(self, out: Path) -> None:
         """``truth.jsonl`` (one line per change) and ``wrench.npy`` into ``out``."""
