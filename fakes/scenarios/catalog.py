@@ -22,7 +22,8 @@ import numpy as np
 
 from fakes.plant.materials import HOSE, WIRE
 from fakes.plant.motion import Move
-from fakes.plant.obstacles import Obstacle, bent_ridge, box, hip_roof, pyramid, upside_down, wedge
+from fakes.plant.obstacles import Obstacle, bent_ridge, box, convex, wedge
+from fakes.scenarios.groove import groove_task
 from fakes.scenarios.scenario import Rest, Scenario, Unproducible, rest
 
 DOWN_DEG = 25.0
@@ -35,7 +36,6 @@ its end, an arch whose top can touch an obstacle above in one point of its body.
 
 SLOW = 0.001  # m/s: the hose's arch rebounds from an obstacle approached faster
 BIG = 0.05  # m, half-size of a box that reaches past everything it should not end at
-RIDGE_END_M = 0.005  # m, where a ridge that ends stops, to the DLO's side (+y)
 GAP = 0.002  # m, clearance between the DLO at rest and an obstacle it is moved onto
 
 
@@ -198,38 +198,171 @@ def ceiling_edge(ahead_m: float = 0.010) -> Obstacle:
     return _box_above("block", at.above(edge, GAP), (edge, edge + 0.300))
 
 
-def ridge_over_arch() -> Obstacle:
-    """An upside-down hip roof over the arch's top: a ridge pointing down across the hose, its
-    faces rising at 3 degrees, which stops 5 mm to the hose's side (+y), where an end face
-    rises at 15 degrees. (With steeper long faces the end face starts too narrow for the
-    contact to move onto it at once; with a steeper end face it touches the hose only near
-    the vertex.)"""
-    x, top = _apex(_arch())
-    height = 0.004
-    half_x = height / np.tan(np.radians(3.0))
-    half_y = RIDGE_END_M + height / np.tan(np.radians(15.0))
-    roof = hip_roof("roof", (x, 0.0, top - height), (half_x, half_y, height / 2), RIDGE_END_M)
-    return upside_down(roof, top)
+PRESS = 0.0018
+"""m, how far the arch is pushed up past touching a ridge or point above it before it rolls."""
+
+PRESSED_TOP_M = 0.020
+"""Pushed up ``PRESS`` against a face that is flat along x, the arch touches it this far behind
+its top (towards the clamp, where the pressed arch is now highest; arch-onto-ceiling). A ridge
+or point whose contact must stay at one point of the hose while it passes onto a face that is
+flat along x goes there: elsewhere the contact would jump along the hose to that place."""
+
+FACE_RISE_M = 0.002
+"""m, how far up a sloping face (over the ridge or point) the contact starts or ends: well past
+the 0.5 mm within which it counts as on the face's edges too (PLANE_TOLERANCE_M)."""
+
+ROLL_SPEED = 0.003  # m/s, sideways under a ridge or point and along its faces
+ROOF_END_M = 0.0025  # m, where the ridge over the arch stops, to the hose's side (+y)
+ROOF_LONG_DEG = 2.0  # the ridge's faces, rising along x
+ROOF_END_DEG = 20.0  # the face beyond the ridge's end, rising along y
+POINT_X_DEG = 2.0  # the point's faces towards and away from the clamp
+POINT_Y_DEG = 20.0  # the point's faces to the hose's sides
+CEILING_DEPTH_M = 0.004  # m, how far a ridge or point reaches down from its top face
+CEILING_HALF_X_M = 0.050  # m, how far along the hose it reaches either way (clear of the clamp)
 
 
-def point_over_arch(ahead_m: float, apex_offset_x_m: float = 0.0) -> Obstacle:
-    """An upside-down square pyramid with 5-degree faces whose point is 2 mm over the arch,
-    ``ahead_m`` ahead of its top; ``apex_offset_x_m`` moves the point towards +x in its base."""
+def _flank(slope_deg: float) -> tuple[float, float]:
+    """Where a face rising sideways at ``slope_deg`` touches the hose: how far to the side of
+    the hose's top, and how much lower than the top."""
+    radius, slope = HOSE.outer_radius_m, np.radians(slope_deg)
+    return radius * float(np.sin(slope)), radius * float(1 - np.cos(slope))
+
+
+def ridge_over_arch(
+    end_m: float = ROOF_END_M,
+    long_deg: float = ROOF_LONG_DEG,
+    end_deg: float = ROOF_END_DEG,
+    gap_m: float = GAP,
+) -> Obstacle:
+    """An upside-down hip roof over the arch: a ridge pointing down across the hose (along y),
+    ``gap_m`` over it ``PRESSED_TOP_M`` behind the arch's top, its long faces rising at
+    ``long_deg`` along x; it stops ``end_m`` to the hose's side (+y), where an end face rises
+    at ``end_deg`` along y; cut off by vertical faces ``CEILING_HALF_X_M`` either way along x.
+
+    Why: the end face is flat along x, so the contact on it is where the pressed arch is
+    highest, ``PRESSED_TOP_M`` behind its top; the ridge crosses there, so the contact stays at
+    one point of the hose from ridge over vertex onto the face (elsewhere it jumps along the
+    hose onto a hip edge). Its long faces are just steeper than the arch there (it stays on
+    the ridge); the end face is steep enough to be crossed quickly where it lies within 0.5 mm
+    of the long faces' planes, on both sides of its hip edges."""
     at = _arch()
-    x, _ = _apex(at)
-    half = 0.100
-    height = (half + abs(apex_offset_x_m)) * np.tan(np.radians(5.0))
-    point_x = x + ahead_m
-    point_z = at.above(point_x, GAP)
-    base = (point_x - apex_offset_x_m, 0.0, point_z - height)
-    tip_up = pyramid("point", base, half, height, (apex_offset_x_m, 0.0))
-    return upside_down(tip_up, point_z)
+    x = _apex(at)[0] - PRESSED_TOP_M
+    z = at.above(x, gap_m)
+    depth, half_x = CEILING_DEPTH_M, CEILING_HALF_X_M
+    rise = half_x * np.tan(np.radians(long_deg))  # of the long faces, at the cut
+    run = 1.0 / np.tan(np.radians(end_deg))  # along y per m of the end face's rise
+    back = end_m + depth * run  # the ridge reaches as far to the other side (-y)
+    vertices = [(x, -back, z), (x, end_m, z)]
+    for cut in (x - half_x, x + half_x):
+        vertices += [
+            (cut, -back, z + rise),
+            (cut, end_m + rise * run, z + rise),
+            (cut, end_m + depth * run, z + depth),
+            (cut, -back, z + depth),
+        ]
+    return convex("roof", np.array(vertices), "roof")
+
+
+def point_over_arch(
+    x_deg: float = POINT_X_DEG, y_deg: float = POINT_Y_DEG, gap_m: float = GAP
+) -> Obstacle:
+    """An upside-down pyramid with a rectangular base: its point ``gap_m`` over the arch,
+    ``PRESSED_TOP_M`` behind the arch's top, its faces rising at ``x_deg`` along x and at
+    ``y_deg`` to the hose's sides (y); cut off by vertical faces ``CEILING_HALF_X_M`` either way
+    along x.
+
+    Why: the arch's slope along x is far less than a hose's cross-section's, so moved sideways
+    (y) under the point, the contact crosses from a side face over the point onto the other
+    side face within millimetres; the faces along x are just steeper than the arch there (it
+    never touches them); the side faces are flat along x, so the contact on them is where the
+    pressed arch is highest, ``PRESSED_TOP_M`` behind its top: the point is there, so the
+    contact stays at one point of the hose and passes face, point, face without touching the
+    edges between the side faces and the faces along x."""
+    at = _arch()
+    x = _apex(at)[0] - PRESSED_TOP_M
+    z = at.above(x, gap_m)
+    depth, half_x = CEILING_DEPTH_M, CEILING_HALF_X_M
+    rise = half_x * np.tan(np.radians(x_deg))  # of the faces along x, at the cut
+    run = 1.0 / np.tan(np.radians(y_deg))  # along y per m of the side faces' rise
+    vertices = [(x, 0.0, z)]
+    for cut in (x - half_x, x + half_x):
+        for side in (-1.0, 1.0):
+            vertices += [(cut, side * rise * run, z + rise), (cut, side * depth * run, z + depth)]
+    return convex("point", np.array(vertices), "pyramid")
+
+
+def _roll(side_m: float, rise_m: float = 0.0, pause_s: float = 0.2) -> Move:
+    """Sideways (y) by ``side_m``, rising ``rise_m`` meanwhile: along a face, or so that a vertex
+    moves between the hose's top and its flank; either way the hose stays pressed as much."""
+    return Move((0.0, side_m, rise_m), ROLL_SPEED, pause_s=pause_s)
+
+
+def _past_ridge_end(end_m: float = ROOF_END_M, end_deg: float = ROOF_END_DEG) -> tuple[Move, ...]:
+    """Pressed against the ridge, sideways (+y) along it until its end vertex is over the
+    hose's top, on until the vertex is on the hose's flank where the end face touches it, then
+    up the end face until the contact is ``FACE_RISE_M`` up it."""
+    flank, lower = _flank(end_deg)
+    up = FACE_RISE_M / np.tan(np.radians(end_deg))
+    return (
+        _lift(GAP + PRESS, SLOW),
+        _roll(end_m),
+        _roll(flank, lower),
+        _roll(up, FACE_RISE_M, pause_s=1.5),
+    )
+
+
+def _from_face_over_ridge_end(
+    end_m: float = ROOF_END_M, end_deg: float = ROOF_END_DEG, beyond_m: float = 0.0015
+) -> tuple[Move, ...]:
+    """Sideways (+y) and up, under the end face and as far from it as the ridge was, raised
+    against it ``FACE_RISE_M`` up from the vertex, down the face until the vertex is on the
+    hose's flank, on until it is over the hose's top, then along the ridge (-y) to
+    ``beyond_m`` past where the hose started."""
+    flank, lower = _flank(end_deg)
+    up = FACE_RISE_M / np.tan(np.radians(end_deg))
+    return (
+        Move((0.0, end_m + flank + up, FACE_RISE_M), 0.01, pause_s=0.5),
+        _lift(GAP + lower + PRESS, SLOW),
+        _roll(-up, -FACE_RISE_M),
+        _roll(-flank, -lower),
+        _roll(-(end_m + beyond_m), pause_s=1.5),
+    )
+
+
+def _onto_point(y_deg: float = POINT_Y_DEG) -> tuple[Move, ...]:
+    """To the side (-y) along a side face's slope, ``GAP`` under it where it touches the hose
+    ``FACE_RISE_M`` up from the point; raised against it, pressed ``PRESS``; then back along
+    the face's slope until the hose's top is under the point (the hose rolls under the point
+    from its flank to its top, ``PRESS`` less 0.2 mm on the way)."""
+    flank, lower = _flank(y_deg)
+    slope = float(np.tan(np.radians(y_deg)))
+    run = flank + FACE_RISE_M / slope
+    return (
+        Move((0.0, -run, slope * run), 0.01, pause_s=0.5),
+        _lift(GAP + lower - slope * flank + PRESS, SLOW),
+        _roll(run, -slope * run),
+    )
+
+
+def _over_point(y_deg: float = POINT_Y_DEG) -> tuple[Move, ...]:
+    """From one side face onto the point, then along the other side face's slope until the
+    contact is ``FACE_RISE_M`` up it."""
+    *start, down = _onto_point(y_deg)
+    _, run, fall = down.offset_m
+    return (*start, down, _roll(run, -fall, pause_s=1.5))
+
+
+def _off_point(y_deg: float = POINT_Y_DEG) -> tuple[Move, ...]:
+    """From a side face onto the point, then lowered back to where the hose started."""
+    flank, lower = _flank(y_deg)
+    slope = float(np.tan(np.radians(y_deg)))
+    return (*_onto_point(y_deg), _press(GAP + lower - slope * flank + PRESS))
 
 
 def scenarios() -> dict[str, Scenario]:
     """Every scenario by name."""
     found = _end_first_scenarios() + _lying_scenarios() + _ridge_scenarios() + _arch_scenarios()
-    return {s.name: s for s in found}
+    return {s.name: s for s in [*found, groove_task()]}
 
 
 def _end_first_scenarios() -> list[Scenario]:
@@ -412,30 +545,33 @@ def _arch_scenarios() -> list[Scenario]:
             "arch-past-ridge-end-onto-face",
             "E/E->E/V->E/F",
             ridge_over_arch(),
-            (raise_, _slide((0, RIDGE_END_M + 0.0035, 0), SLOW)),
-            "moved sideways under a ridge, the contact runs over its end vertex onto the face",
+            _past_ridge_end(),
+            "moved sideways under a ridge, the contact runs over its end vertex onto the end "
+            "face, which the gripper then follows up",
         ),
         make(
             "arch-from-face-over-ridge-end",
             "E/F->E/V->E/E",
             ridge_over_arch(),
-            (_slide((0, RIDGE_END_M + 0.0035, 0)), raise_, _slide((0, -0.010, 0), SLOW)),
-            "the reverse: from the end face over the vertex onto the ridge",
+            _from_face_over_ridge_end(),
+            "the reverse: raised against the end face, the gripper follows it down over the "
+            "vertex onto the ridge",
         ),
         make(
             "arch-over-point",
             "E/F->E/V->E/F",
-            point_over_arch(0.065),
-            (_lift(0.003, SLOW), _slide((0.130, 0, 0), 0.008)),
-            "moved forward under a flat pyramid, the contact rolls over its point",
+            point_over_arch(),
+            _over_point(),
+            "moved sideways under a pyramid, following its faces, the contact rolls from one "
+            "side face over the point onto the other",
         ),
         make(
             "arch-off-point",
             "E/F->E/V->N",
-            point_over_arch(0.065, 0.080),
-            (_lift(0.003, SLOW), _slide((0.130, 0, 0), 0.008)),
-            "moved forward under a pyramid whose point is near its front, the contact leaves "
-            "over the point",
+            point_over_arch(),
+            _off_point(),
+            "from a side face of the pyramid the contact rolls onto the point; lowered there, "
+            "the arch leaves it",
         ),
     ]
 
