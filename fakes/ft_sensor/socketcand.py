@@ -167,10 +167,12 @@ class SocketcandHub(LoopServer):
             self._timer.poke()
 
     def _from_sensor(self, frames: list[can.Message]) -> None:
-        for msg in frames:
-            line = format_frame(msg, self._clock())
-            for member in list(self._members):
-                member.deliver(line)
+        """The sensor's answer to every member in one write (one syscall, not one per frame)."""
+        if not frames:
+            return
+        lines = b"".join(format_frame(msg, self._clock()) for msg in frames)
+        for member in list(self._members):
+            member.deliver(lines)
 
     def _add(self, connection: _Connection) -> None:
         self._connections.add(connection)

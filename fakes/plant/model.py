@@ -32,6 +32,10 @@ class PlantConfig:
     friction: float = 0.2  # the paper asks for low friction
     servo_stiffness_n_m: float = 20000.0
     servo_damping_ns_m: float = 400.0
+    solver_iterations: int = 20
+    """MuJoCo's ``iterations``: Newton needs at most 2 here, and the flex's M+K solve reaches its
+    round-off floor (a relative residual of 1-2e-8, just above the 1e-8 tolerance) within 20;
+    the default 100 gives the same trajectories and wrenches (to 1e-9 N) at up to twice the cost."""
     extra_parts: tuple[Part, ...] = field(default=())
 
 
@@ -40,7 +44,8 @@ def build_mjcf(config: PlantConfig) -> str:
     x, y, z = config.flange_start_w_m
     return f"""<mujoco model="dlod-cell">
   <compiler angle="degree"/>
-  <option timestep="{config.timestep_s}" integrator="discrete" solver="Newton" gravity="0 0 -9.81"/>
+  <option timestep="{config.timestep_s}" integrator="discrete" solver="Newton"
+          iterations="{config.solver_iterations}" gravity="0 0 -9.81"/>
   <size memory="64M"/>
   <asset>{_mesh_assets(config)}</asset>
   <worldbody>

@@ -114,29 +114,6 @@ def wedge(
     return convex(name, vertices, "wedge")
 
 
-def hip_roof(
-    name: str,
-    base_centre_w_m: Iterable[float],
-    half_m: Iterable[float],
-    ridge_half_m: float,
-) -> Obstacle:
-    """A wedge whose ridge (along y, 2 hz above the base) stops ``ridge_half_m`` from the
-    middle at +y, where a sloping end face meets the long faces in two hip edges."""
-    cx, cy, cz = base_centre_w_m
-    hx, hy, hz = half_m
-    vertices = np.array(
-        [
-            [cx - hx, cy - hy, cz],
-            [cx + hx, cy - hy, cz],
-            [cx + hx, cy + hy, cz],
-            [cx - hx, cy + hy, cz],
-            [cx, cy - hy, cz + 2 * hz],
-            [cx, cy + ridge_half_m, cz + 2 * hz],
-        ]
-    )
-    return convex(name, vertices, "roof")
-
-
 def bent_ridge(
     name: str,
     base_centre_w_m: Iterable[float],
@@ -206,16 +183,6 @@ def _face_on_plane(
     v = np.cross(normal, u)
     angles = [math.atan2(float((p - centre) @ v), float((p - centre) @ u)) for p in vertices[on]]
     return tuple(int(on[a]) for a in np.argsort(angles))
-
-
-def upside_down(obstacle: Obstacle, plane_z_m: float) -> Obstacle:
-    """The obstacle mirrored in the horizontal plane at ``plane_z_m``: a ceiling from a floor."""
-    parts = []
-    for part in obstacle.parts:
-        vertices = part.vertices_w_m * np.array([1.0, 1.0, -1.0]) + np.array([0, 0, 2 * plane_z_m])
-        faces = tuple(tuple(reversed(face)) for face in part.faces)
-        parts.append(Part(part.body, part.name, vertices, faces, part.box_half_m))
-    return Obstacle(obstacle.name, tuple(parts), obstacle.names)
 
 
 def pyramid(
