@@ -23,29 +23,7 @@ from fakes.ft_sensor import (
     thermistor_temperature_c,
 )
 from fakes.ft_sensor.calibration import condition_number
-
-
-class Clock:
-    """Simulated time in seconds."""
-
-    def __init__(self) -> None:
-        self.now_s = 100.0
-
-    def __call__(self) -> float:
-        return self.now_s
-
-    def advance(self, dt_s: float) -> None:
-        self.now_s += dt_s
-
-
-class Load:
-    """A wrench source the test sets."""
-
-    def __init__(self) -> None:
-        self.wrench = (0.0,) * 6
-
-    def __call__(self) -> tuple[float, ...]:
-        return self.wrench
+from tests.ft_doubles import Clock, Load
 
 
 @pytest.fixture

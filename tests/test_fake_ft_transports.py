@@ -36,32 +36,10 @@ from fakes.ft_sensor import (
     Status,
     VirtualBusSensor,
 )
+from tests.ft_doubles import Clock, Load
 
 COME_S = 2.0  # a frame that must arrive arrives long before this
 QUIET_S = 0.05  # how long a bus must stay silent to count as silent
-
-
-class Clock:
-    """Simulated time in seconds."""
-
-    def __init__(self) -> None:
-        self.now_s = 50.0
-
-    def __call__(self) -> float:
-        return self.now_s
-
-    def advance(self, dt_s: float) -> None:
-        self.now_s += dt_s
-
-
-class Load:
-    """A wrench source the test sets."""
-
-    def __init__(self) -> None:
-        self.wrench = (0.0,) * 6
-
-    def __call__(self) -> tuple[float, ...]:
-        return self.wrench
 
 
 def request(opcode: int, data: bytes = b"", base: int = 0x20) -> can.Message:
@@ -154,7 +132,7 @@ def test_virtual_bus_answers_in_a_thread(sensor, channel):
 
 
 def test_virtual_bus_served_by_hand_is_deterministic(load, channel):
-    clock = Clock()
+    clock = Clock(start_s=50.0)
     sensor = FakeFtSensor(load, clock=clock)
     with (
         VirtualBusSensor(sensor, channel, background=False) as served,
@@ -401,7 +379,7 @@ def test_streaming_through_the_hub(hub):
 
 
 def test_reset_silence_over_the_hub_on_a_held_clock(load):
-    clock = Clock()
+    clock = Clock(start_s=50.0)
     with SocketcandHub(FakeFtSensor(load, clock=clock)) as hub, client(hub) as bus:
         bus.send(request(Opcode.RESET))
         bus.send(request(Opcode.READ_FIRMWARE))

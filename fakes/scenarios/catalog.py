@@ -18,9 +18,11 @@ says what it does in words the paper would use: "a face 2 mm under the free end"
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
-from fakes.plant.materials import HOSE, WIRE
+from fakes.plant.materials import HOSE, WIRE, Material
 from fakes.plant.motion import Move
 from fakes.plant.obstacles import Obstacle, bent_ridge, box, convex, wedge
 from fakes.scenarios.groove import groove_task
@@ -365,13 +367,25 @@ def scenarios() -> dict[str, Scenario]:
     return {s.name: s for s in [*found, groove_task()]}
 
 
-def _end_first_scenarios() -> list[Scenario]:
+_Make = Callable[[str, str, Obstacle, tuple[Move, ...], str], Scenario]
+
+
+def _family(material: Material, pitch_deg: float) -> _Make:
+    """Scenarios of one family (name, row, obstacle, moves, note): the expected sequence is the
+    row, from N."""
+
     def make(
         name: str, row: str, obstacle: Obstacle, moves: tuple[Move, ...], note: str
     ) -> Scenario:
         states = tuple(row.split("->"))
         expected = states if states[0] == "N" else ("N", *states)
-        return Scenario(name, row, WIRE, (obstacle,), moves, expected, DOWN_DEG, note)
+        return Scenario(name, row, material, (obstacle,), moves, expected, pitch_deg, note)
+
+    return make
+
+
+def _end_first_scenarios() -> list[Scenario]:
+    make = _family(WIRE, DOWN_DEG)
 
     press = _press(0.008)
     return [
@@ -439,12 +453,7 @@ def _lying_scenarios() -> list[Scenario]:
 
 
 def _ridge_scenarios() -> list[Scenario]:
-    def make(
-        name: str, row: str, obstacle: Obstacle, moves: tuple[Move, ...], note: str
-    ) -> Scenario:
-        states = tuple(row.split("->"))
-        expected = states if states[0] == "N" else ("N", *states)
-        return Scenario(name, row, WIRE, (obstacle,), moves, expected, 0.0, note)
+    make = _family(WIRE, 0.0)
 
     press = _press(0.004)
     return [
@@ -497,12 +506,7 @@ def _ridge_scenarios() -> list[Scenario]:
 def _arch_scenarios() -> list[Scenario]:
     x, _ = _apex(_arch())
 
-    def make(
-        name: str, row: str, obstacle: Obstacle, moves: tuple[Move, ...], note: str
-    ) -> Scenario:
-        states = tuple(row.split("->"))
-        expected = states if states[0] == "N" else ("N", *states)
-        return Scenario(name, row, HOSE, (obstacle,), moves, expected, UP_DEG, note)
+    make = _family(HOSE, UP_DEG)
 
     raise_ = _lift(0.004, SLOW)
     return [
