@@ -25,6 +25,7 @@ from fakes.scenarios.catalog import scenarios
 
 IPOC = re.compile(rb"<IPOC>([^<]*)</IPOC>")
 RIST = re.compile(rb'<RIst X="([^"]+)" Y="([^"]+)" Z="([^"]+)"')
+SAMPLES = 50  # gauge readings averaged for a tare and for a change
 COME_S = 5.0
 
 
@@ -72,6 +73,7 @@ class FtHost:
         cpf, cpt = struct.unpack(">II", self.ask(Opcode.READ_COUNTS_PER_UNIT)[0].data)
         self.counts = np.array([cpf] * 3 + [cpt] * 3, dtype=float)
         self.bias = np.zeros(6)
+        self.noise = np.full(6, np.inf)  # per reading, N and N·m, measured by tare()
 
     def ask(self, opcode: int, data: bytes = b"", replies: int = 1) -> list[can.Message]:
         self.bus.send(
@@ -90,13 +92,20 @@ class FtHost:
         sg1, sg3, sg5 = struct.unpack(">hhh", second.data)
         return np.array([sg0, sg1, sg2, sg3, sg4, sg5], dtype=float)
 
-    def tare(self, samples: int = 50) -> None:
-        self.bias = np.mean([self.gauges() for _ in range(samples)], axis=0)
+    def tare(self, samples: int = SAMPLES) -> None:
+        gauges = np.array([self.gauges() for _ in range(samples)])
+        self.bias = gauges.mean(axis=0)
+        self.noise = np.std((gauges - self.bias) @ self.matrix.T / self.counts, axis=0, ddof=1)
 
-    def wrench_change(self, samples: int = 50) -> np.ndarray:
+    def wrench_change(self, samples: int = SAMPLES) -> np.ndarray:
         loaded = np.mean([self.gauges() for _ in range(samples)], axis=0)
         change: np.ndarray = self.matrix @ (loaded - self.bias) / self.counts
         return change
+
+    def change_tolerance(self, samples: int = SAMPLES) -> np.ndarray:
+        """Five standard deviations of a difference of two means of ``samples`` readings."""
+        tolerance: np.ndarray = 5.0 * self.noise * np.sqrt(2.0 / samples)
+        return tolerance
 
 
 @pytest.fixture
@@ -130,8 +139,10 @@ def test_the_robot_drives_the_plant_and_the_sensor_feels_the_contact(driver):
     assert states[0] == "N"
     assert states[-1] == "E/F"
     assert abs(change[4]) > 1e-3  # the face pushes the arch down: a moment about y
-    assert felt[3:] == pytest.approx(change[3:], abs=2e-4)  # noise ~2e-5 N·m per sample
-    assert felt[:3] == pytest.approx(change[:3], abs=0.1)  # ~0.1 N per sample
+    # the noise, measured while taring: about 2e-5 N·m and 0.1-0.2 N per reading
+    assert np.all(host.noise[3:] < 1e-4)
+    assert np.all(host.noise[:3] < 0.5)
+    assert np.all(np.abs(felt - change) <= host.change_tolerance())
 
 
 def test_realtime_cell_streams_frames_and_keeps_sending(driver):
