@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
 import sys
 from collections.abc import Sequence
@@ -45,7 +47,33 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"dlod {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_detect(commands)
+    _add_probe(commands)
     return parser
+
+
+_PROBES = (
+    ("robot", "dlod.drivers.kuka_rsi.probe"),
+    ("ft", "dlod.drivers.ft_sensor.probe"),
+    ("camera", "dlod.drivers.camera.probe"),
+)
+"""``dlod probe DEVICE``: each module has ``HELP``, ``add_arguments(parser)`` and
+``run(args) -> int``."""
+
+
+def _add_probe(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    probe = commands.add_parser(
+        "probe",
+        help="bring-up: watch one device's link live (rates, latency, errors)",
+        description="Open one device as the cell would, watch it and print its statistics.",
+    )
+    devices = probe.add_subparsers(dest="device", required=True, metavar="DEVICE")
+    for name, module_name in _PROBES:
+        if importlib.util.find_spec(module_name) is None:  # the driver is not written yet
+            continue
+        module = importlib.import_module(module_name)
+        parser = devices.add_parser(name, help=module.HELP, description=module.__doc__)
+        module.add_arguments(parser)
+        parser.set_defaults(handler=module.run)
 
 
 def _add_detect(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -12,8 +12,15 @@ built-in exception a caller would naturally catch (``ValueError``)::
      |    +-- ContactExpressionError a contact-set expression does not parse (.text, .column)
      +-- MissingExtraError           (also ImportError): an optional package is not installed
      +-- OutputError                 a result cannot be written (.path)
+     +-- DeviceError                 a robot, sensor or camera misbehaves (.device)
+          +-- ProtocolError          (also ValueError): bytes that are not the protocol
+          |                          (.data, an excerpt); the packet is dropped, never a crash
+          +-- DeviceTimeoutError     (also TimeoutError): no reply in time (.request, .timeout_s)
+          +-- LinkLostError          the device went silent or the link closed (.silence_s)
+          +-- SafetyLimitError       a value would break a limit (.limit, .value); the driver
+                                     stops or clamps, never sends it
 
-Later parts (drivers, control, tasks) add their branches here.
+Later parts (control, tasks) add their branches here.
 """
 
 from __future__ import annotations
@@ -98,3 +105,45 @@ class OutputError(DlodError):
     def __init__(self, path: Path | str, message: str) -> None:
         self.path = Path(path)
         super().__init__(f"cannot write {self.path}: {message}")
+
+
+class DeviceError(DlodError):
+    """A device (``robot``, ``ft``, ``camera``) misbehaves; ``device`` names it."""
+
+    def __init__(self, device: str, message: str) -> None:
+        self.device = device
+        super().__init__(f"{device}: {message}")
+
+
+class ProtocolError(DeviceError, ValueError):
+    """Bytes from a device that are not its protocol; ``data`` is an excerpt (at most 80 bytes)."""
+
+    def __init__(self, device: str, message: str, data: bytes = b"") -> None:
+        self.data = bytes(data[:80])
+        super().__init__(device, message)
+
+
+class DeviceTimeoutError(DeviceError, TimeoutError):
+    """A device did not answer ``request`` within ``timeout_s``."""
+
+    def __init__(self, device: str, request: str, timeout_s: float) -> None:
+        self.request = request
+        self.timeout_s = timeout_s
+        super().__init__(device, f"no reply to {request} within {timeout_s * 1000:.0f} ms")
+
+
+class LinkLostError(DeviceError):
+    """A device went silent for ``silence_s`` or its link closed."""
+
+    def __init__(self, device: str, message: str, silence_s: float | None = None) -> None:
+        self.silence_s = silence_s
+        super().__init__(device, message)
+
+
+class SafetyLimitError(DeviceError):
+    """A value would break the limit ``limit``; it was not sent."""
+
+    def __init__(self, device: str, limit: str, value: object, message: str = "") -> None:
+        self.limit = limit
+        self.value = value
+        super().__init__(device, message or f"{limit} would be exceeded by {value!r}")

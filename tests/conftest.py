@@ -1,0 +1,44 @@
+"""Fixtures every driver test may use."""
+
+from __future__ import annotations
+
+import gc
+import os
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+
+LEAK_GRACE_S = 1.0  # threads and sockets a test closed get this long to be gone
+
+
+def open_sockets() -> set[str]:
+    """The sockets this process holds, as ``socket:[inode]`` (Linux /proc)."""
+    found = set()
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            target = os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:  # closed meanwhile (the listing's own fd among them)
+            continue
+        if target.startswith("socket:"):
+            found.add(target)
+    return found
+
+
+@pytest.fixture
+def no_leaks() -> Iterator[None]:
+    """Fail the test if it leaves a thread running or a socket open behind it."""
+    threads = set(threading.enumerate())
+    sockets = open_sockets()
+    yield
+    deadline = time.monotonic() + LEAK_GRACE_S
+    while True:
+        gc.collect()
+        left_threads = [t.name for t in threading.enumerate() if t not in threads and t.is_alive()]
+        left_sockets = open_sockets() - sockets
+        if (not left_threads and not left_sockets) or time.monotonic() > deadline:
+            break
+        time.sleep(0.02)
+    assert not left_threads, f"threads left running: {left_threads}"
+    assert not left_sockets, f"sockets left open: {sorted(left_sockets)}"
