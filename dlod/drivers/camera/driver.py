@@ -122,6 +122,7 @@ class Camera:
         :raises ~dlod.errors.LinkLostError: the camera was closed or the recording ended.
         """
         source = self._opened()
+        self._raise_if_over(source)
         try:
             async with asyncio.timeout(timeout_s):
                 while (frame := source.take()) is None:

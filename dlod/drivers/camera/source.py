@@ -269,6 +269,7 @@ class FrameSource:
                     self._set_state(SourceState.ENDED)
                     _logger.info("%s: end of recording %s", self.name, self._spec)
                     return
+                self._ever_streamed = False  # replaying from the start is no reconnect
                 continue
             self._set_state(SourceState.OPENING)
             if captured:

@@ -1,0 +1,253 @@
+"""The camera driver against the fake camera's MJPEG stream over HTTP, recordings, and faults."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import glob
+import logging
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from dlod.drivers.camera import Camera, CameraConfig, Frame, SourceState
+from dlod.errors import ConfigError, DeviceTimeoutError, LinkLostError
+from fakes.camera import FakeCamera, MjpegServer, Renderer
+from fakes.camera.demo import demo_camera, demo_scene
+
+RATE_HZ = 25.0
+PERIOD_S = 1.0 / RATE_HZ
+FAST_RECONNECT = {"reconnect_initial_s": 0.05, "reconnect_max_s": 0.2}
+
+
+@pytest.fixture(scope="module")
+def renderer():
+    return Renderer(demo_camera())
+
+
+@contextlib.contextmanager
+def fake_camera(renderer: Renderer, rate_hz: float = RATE_HZ) -> Iterator[FakeCamera]:
+    """The in-process fake camera, rendering the demo scene on the wall clock."""
+    started = time.monotonic()
+    with FakeCamera(
+        lambda: demo_scene(time.monotonic() - started), renderer, rate_hz=rate_hz
+    ) as cam:
+        assert cam.wait_frame(timeout_s=5) is not None
+        yield cam
+
+
+@contextlib.contextmanager
+def served(renderer: Renderer, rate_hz: float = RATE_HZ) -> Iterator[MjpegServer]:
+    """The fake camera as an IP camera on 127.0.0.1."""
+    with fake_camera(renderer, rate_hz) as cam, MjpegServer(cam) as server:
+        yield server
+
+
+def config(source: str, **changes: object) -> CameraConfig:
+    return CameraConfig.model_validate({"source": source, "open_timeout_s": 5.0, **changes})
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def record(path: Path, frames: int, fps: float = 50.0) -> Path:
+    """A short MJPEG recording whose frame k has grey level 10 k (so frames can be told apart)."""
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), fps, (160, 120))
+    assert writer.isOpened()
+    try:
+        for k in range(frames):
+            writer.write(np.full((120, 160, 3), 10 * k, np.uint8))
+    finally:
+        writer.release()
+    return path
+
+
+def grey_level(frame: Frame) -> int:
+    return round(float(frame.image.mean()) / 10)
+
+
+async def wait_until(condition, timeout_s: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "condition not met in time"
+        await asyncio.sleep(0.01)
+
+
+async def test_frames_from_the_mjpeg_stream(renderer, no_leaks):
+    with served(renderer) as server:
+        async with Camera(config(server.url)) as camera:
+            frames = [await camera.next_frame(timeout_s=1.0) for _ in range(6)]
+            stats = camera.stats()
+    assert all(frame.image.shape == (480, 640, 3) for frame in frames)
+    assert all(frame.image.dtype == np.uint8 for frame in frames)
+    indexes = [frame.index for frame in frames]
+    assert indexes == sorted(set(indexes))
+    stamps = np.array([frame.capture_s for frame in frames])
+    assert np.all(np.diff(stamps) > 0)
+    assert np.median(np.diff(stamps)) == pytest.approx(PERIOD_S, abs=0.01)
+    assert (stats.width_px, stats.height_px, stats.fourcc) == (640, 480, "MJPG")
+    assert stats.state == "streaming"
+    assert stats.frames >= 6
+    assert stats.reconnects == stats.open_failures == stats.read_failures == 0
+    assert stats.interval.p50_s == pytest.approx(PERIOD_S, abs=0.01)
+    assert stats.age_s < 0.2
+
+
+async def test_a_slow_consumer_gets_the_newest_frame_and_drops_are_counted(renderer, no_leaks):
+    with served(renderer) as server:
+        async with Camera(config(server.url)) as camera:
+            first = await camera.next_frame(timeout_s=1.0)
+            await asyncio.sleep(0.5)  # about 12 frames come and go meanwhile
+            newest = await camera.next_frame(timeout_s=1.0)
+            source_newest = camera.stats()
+            after = await camera.next_frame(timeout_s=1.0)
+    assert newest.index - first.index >= 8  # no backlog: not the frame after the first
+    assert time.monotonic() - newest.capture_s > 0  # stamped in the past, on the same clock
+    assert source_newest.dropped >= newest.index - first.index - 2
+    assert after.index > newest.index
+    assert after.capture_s - newest.capture_s < 3 * PERIOD_S  # it waited for a new one
+
+
+async def test_the_stream_survives_the_server_going_away(renderer, no_leaks, caplog):
+    caplog.set_level(logging.INFO, logger="dlod.drivers.camera")
+    with fake_camera(renderer) as cam:
+        server = MjpegServer(cam).start()
+        port, url = server.port, server.url
+        settings = config(url, max_frame_age_s=0.2, **FAST_RECONNECT)
+        try:
+            async with Camera(settings) as camera:
+                before = await camera.next_frame(timeout_s=1.0)
+                server.close()
+                await wait_until(lambda: camera.stats().open_failures >= 3)
+                with pytest.raises(DeviceTimeoutError, match="no reply to a new frame"):
+                    await camera.next_frame(timeout_s=0.1)
+                await wait_until(lambda: camera.stale)
+                with pytest.raises(LinkLostError, match="no frame for") as lost:
+                    camera.fresh_frame()
+                assert lost.value.silence_s is not None
+                assert lost.value.silence_s > 0.2
+                await asyncio.sleep(0.6)  # back-off: 0.05, 0.1, 0.2, 0.2, ... s
+                down = camera.stats()
+                server = MjpegServer(cam, port=port).start()
+                again = await camera.next_frame(timeout_s=3.0)
+                await wait_until(lambda: not camera.stale)
+                assert camera.fresh_frame() is not None
+                stats = camera.stats()
+        finally:
+            server.close()
+    assert down.state == "opening"
+    assert down.read_failures == 1
+    assert 4 <= down.open_failures <= 10  # doubling back-off; without it, hundreds
+    assert "cannot open" in (down.last_error or "")
+    assert again.index > before.index
+    assert again.capture_s > before.capture_s
+    assert stats.reconnects == 1
+    assert stats.stale_events == 1
+    assert stats.state == "streaming"
+    assert "stale: no frame for" in caplog.text
+    assert "frames again" in caplog.text
+
+
+async def test_a_source_that_never_opens_is_a_clear_timeout(no_leaks):
+    url = f"http://127.0.0.1:{free_port()}/stream.mjpg"
+    started = time.monotonic()
+    with pytest.raises(DeviceTimeoutError, match=f"opening {url} within 500 ms") as failed:
+        async with Camera(config(url, open_timeout_s=0.5, **FAST_RECONNECT)):
+            pass
+    assert time.monotonic() - started < 1.5
+    assert isinstance(failed.value, TimeoutError)
+    assert "OpenCV cannot open" in str(failed.value.__cause__)
+
+
+async def test_a_missing_recording_is_a_config_error(tmp_path, no_leaks):
+    with pytest.raises(ConfigError, match="no such recording"):
+        async with Camera(config(str(tmp_path / "missing.avi"))):
+            pass
+
+
+async def test_a_recording_plays_at_its_rate_and_ends(tmp_path, no_leaks):
+    path = record(tmp_path / "run.avi", frames=12, fps=50.0)
+    async with Camera(config(str(path))) as camera:
+        frames = [frame async for frame in camera]
+        stats = camera.stats()
+        with pytest.raises(LinkLostError, match="ended"):
+            await camera.next_frame()
+    assert [grey_level(frame) for frame in frames] == list(range(12))
+    assert [frame.index for frame in frames] == list(range(12))
+    stamps = np.array([frame.capture_s for frame in frames])
+    assert np.all(np.diff(stamps) > 0)
+    assert np.median(np.diff(stamps)) == pytest.approx(0.02, abs=0.005)
+    assert stats.state == SourceState.ENDED.value
+    assert stats.dropped == 0
+    assert stats.read_failures == 0  # the end of a recording is not a failure
+
+
+async def test_a_looped_recording_starts_again(tmp_path, no_leaks):
+    path = record(tmp_path / "run.avi", frames=5, fps=100.0)
+    async with Camera(config(str(path), loop_file=True)) as camera:
+        levels = [grey_level(await camera.next_frame(timeout_s=1.0)) for _ in range(12)]
+        assert camera.stats().reconnects == 0
+    assert levels[:5] == [0, 1, 2, 3, 4]
+    assert levels[5:10] == [0, 1, 2, 3, 4]
+
+
+async def test_close_is_idempotent_and_ends_waiting_consumers(renderer, no_leaks):
+    with served(renderer) as server:
+        camera = Camera(config(server.url))
+        await camera.open()
+        frames: list[Frame] = []
+
+        async def consume() -> None:
+            async for frame in camera:
+                frames.append(frame)  # noqa: PERF401 - seen while iterating
+
+        consumer = asyncio.create_task(consume(), name="test: consumer")
+        await wait_until(lambda: len(frames) >= 3)
+        await camera.close()
+        await asyncio.wait_for(consumer, 1.0)  # the iteration ended, no error
+        await camera.close()
+        with pytest.raises(LinkLostError, match="closed"):
+            await camera.next_frame()
+        with pytest.raises(RuntimeError, match="once"):
+            await camera.open()
+    assert len(frames) >= 3
+
+
+async def test_tasks_threads_and_errors_carry_the_name(renderer, no_leaks):
+    with served(renderer) as server:
+        async with Camera(config(server.url), name="hand camera") as camera:
+            tasks = {task.get_name() for task in asyncio.all_tasks()}
+            threads = {thread.name for thread in threading.enumerate()}
+        with pytest.raises(LinkLostError, match=r"^hand camera: the camera is closed"):
+            await camera.next_frame()
+    assert "hand camera: watchdog" in tasks
+    assert "hand camera: capture" in threads
+
+
+async def test_not_open_is_an_error():
+    camera = Camera(config("0"))
+    with pytest.raises(RuntimeError, match="not open"):
+        camera.stats()
+
+
+VIDEO_DEVICES = sorted(glob.glob("/dev/video*"))
+
+
+@pytest.mark.skipif(not VIDEO_DEVICES, reason="no V4L2 device (/dev/video*) on this machine")
+async def test_a_v4l2_device_delivers_frames(no_leaks):
+    settings = config(VIDEO_DEVICES[0], fourcc="MJPG", width_px=640, height_px=480)
+    async with Camera(settings) as camera:
+        frames = [await camera.next_frame(timeout_s=2.0) for _ in range(5)]
+        stats = camera.stats()
+    assert all(frame.image.ndim in (2, 3) for frame in frames)
+    assert stats.width_px > 0
+    assert stats.height_px > 0
