@@ -1,0 +1,647 @@
+"""The RSI endpoint: an asyncio UDP socket that answers every robot cycle from a motion command.
+
+::
+
+    async with RsiEndpoint(config, command) as robot:
+        await robot.wait_link_up(timeout_s=5.0)
+        ...
+        robot.check()  # raises LinkLostError once the robot has gone silent
+
+**Timing.** The robot's packets are the robot's clock: each ``<Rob>`` is answered inside
+``datagram_received``, with no await, from ``command(state)``, a callable of the control layer
+evaluated for that packet's cycle (precompute the trajectory; it must return in microseconds).
+If several datagrams are queued when the loop gets to them, only the newest (highest IPOC) is
+answered; the others are too late already.
+
+**Corrections** (:class:`Corrector`, pure). ``mode = "relative"``: ``command`` returns this
+cycle's increment; None (stalled) sends 0, i.e. holds still. ``mode = "absolute"``: it returns
+the offset from the reference, the first full packet's setpoint (ASPos/RSol) or actual position
+(AIPos/RIst); the first reply is 0; None repeats the last value (0 would send the robot back to
+its start pose). Before a reply leaves, NaN/inf commands are refused (the last value is held),
+and the total correction, the workspace box and the per-cycle step are clamped, in that order;
+each refusal or clamp is an :class:`RsiEvent`, never a silent change.
+
+**Security.** Only datagrams from ``robot_host`` are answered; without one, the endpoint locks
+onto the first sender (address and port) until the link is declared lost. Other senders are
+dropped and counted.
+
+**Supervision.** Inter-arrival times, receive-to-send latency, growth of ``Delay D`` (late
+answers the robot counted), link lost after ``link_lost_s`` of silence, an explicit
+:meth:`RsiEndpoint.stop` (``Stop`` = 1 when a stop tag is configured). Events go to
+``on_event``, to :attr:`RsiEndpoint.events` and to the log (at most one line per kind and
+second); counters and percentiles come from :meth:`RsiEndpoint.stats`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import ipaddress
+import logging
+import math
+import socket
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
+
+from dlod.drivers.kuka_rsi.codec import DEVICE, RobState, SenFormat, Values6, parse_rob
+from dlod.drivers.kuka_rsi.config import RsiConfig
+from dlod.drivers.stats import LatencyStats, Percentiles, RateMeter, age_s
+from dlod.errors import DeviceError, DeviceTimeoutError, LinkLostError, ProtocolError
+
+logger = logging.getLogger("dlod.robot")
+
+MotionCommand = Callable[[RobState], Sequence[float] | None]
+"""``command(state) -> correction``: six values (mm/deg, or deg per axis), or None if stalled.
+
+Relative mode: this cycle's increment. Absolute mode: the offset from the reference."""
+
+EventCallback = Callable[["RsiEvent"], None]
+
+Address = tuple[str, int]
+
+RECEIVE_BYTES = 65535
+"""Whole datagrams are read, so an oversize one is seen as such (and refused)."""
+
+MAX_DRAIN = 64
+"""Datagrams read per wake-up at most; a flood cannot hold the event loop."""
+
+STALE_CYCLES = 4
+"""A datagram whose IPOC is not newer than the last answered one, arriving within this many
+cycles of it, is a duplicate or reordered copy: not answered. Later, it starts a new run."""
+
+EVENTS_KEPT = 256
+"""Events kept in :attr:`RsiEndpoint.events`, newest last."""
+
+LOG_INTERVAL_S = 1.0
+"""At most one log line per event kind in this interval (events are never dropped)."""
+
+CLAMP_TOLERANCE = 1e-9
+"""Changes smaller than this (mm or deg) are rounding, not a clamp."""
+
+CLOSE_TIMEOUT_S = 1.0
+"""close() waits this long for the transport to release its socket."""
+
+
+class EventKind(enum.Enum):
+    """What happened on the link."""
+
+    LINK_UP = "link up"  # the first packet of a run (after opening or a lost link)
+    LINK_LOST = "link lost"  # the robot was silent for link_lost_s: act on it
+    CLAMPED = "clamped"  # a limit changed the command before it was sent
+    NOT_FINITE = "not finite"  # the command held NaN or inf; the last value was held
+    COMMAND_FAILED = "command failed"  # the command raised or returned the wrong length
+    LATE = "late"  # Delay D grew: the robot counted late answers
+    FOREIGN = "foreign sender"  # a datagram from a sender that is not the robot, dropped
+    MALFORMED = "malformed"  # a datagram from the robot that is not a <Rob>, dropped
+    SLOW_REPLY = "slow reply"  # receive to send took longer than reply_warn_ms
+    STOP = "stop"  # stop() was asked: Stop = 1 and hold still from now on
+
+
+_QUIET = {EventKind.LINK_UP: logging.INFO, EventKind.STOP: logging.INFO}
+
+
+@dataclass(frozen=True)
+class RsiEvent:
+    """One event of the endpoint."""
+
+    kind: EventKind
+    message: str
+    time_s: float  # time.monotonic()
+    ipoc: str | None = None  # the packet it concerns, if any
+
+
+@dataclass(frozen=True)
+class RsiStats:
+    """Live statistics of the endpoint; times in seconds."""
+
+    packets: int  # datagrams accepted from the robot
+    answered: int  # replies sent
+    rate_hz: float  # replies in the last second
+    interarrival: Percentiles  # between answered packets
+    reply_latency: Percentiles  # receive to send, in process
+    slow_replies: int  # replies slower than reply_warn_ms
+    delay: int | None  # the robot's last Delay D
+    late: int  # growth of Delay D: late answers the robot counted
+    foreign: int  # datagrams from other senders, dropped
+    malformed: int  # robot datagrams that did not parse
+    stale: int  # duplicates and reordered copies, not answered
+    superseded: int  # queued behind a newer one, not answered
+    empty_frames: int  # RSI 2 first frames (IPOC only), answered with zeros
+    clamps: int  # replies a limit changed
+    not_finite: int  # commands refused for NaN or inf
+    command_errors: int  # commands that raised or had the wrong length
+    send_errors: int  # sendto failures reported by the OS
+    links_lost: int  # times the link was declared lost
+    link_up: bool
+    age_s: float  # of the newest robot packet; inf before the first
+
+    def as_dict(self) -> dict[str, object]:
+        """The statistics as plain values (milliseconds for times), for JSON."""
+        out: dict[str, object] = {}
+        for name, value in self.__dict__.items():
+            if isinstance(value, Percentiles):
+                out[f"{name}_ms"] = value.as_ms()
+            elif name == "age_s":
+                out["age_ms"] = None if math.isinf(value) else round(value * 1e3, 3)
+            else:
+                out[name] = value
+        return out
+
+
+class Corrector:
+    """The correction each reply carries: mode, reference, stall rule and limits; pure.
+
+    ``reply(state, command)`` returns the values to send (the increment in relative mode, the
+    offset in absolute mode) and the events it raised as (kind, message) pairs.
+    """
+
+    def __init__(self, config: RsiConfig) -> None:
+        self._config = config
+        self._relative = config.mode == "relative"
+        self._max_step = config.max_step
+        self._max_total = config.max_total
+        self._zero: Values6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self.stopped = False  # stop() asked: hold still from now on (survives a new run)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the run: a new RSI_ON captures a new reference."""
+        self.reference: Values6 | None = None  # absolute mode's zero (mm/deg, or deg)
+        self.start_tcp_mm: tuple[float, float, float] | None = None  # for the workspace box
+        self.total: list[float] = [0.0] * 6  # correction from the start pose, as sent
+        self.last_sent: tuple[float, ...] = self._zero
+
+    def reply(
+        self, state: RobState, command: MotionCommand | None
+    ) -> tuple[Sequence[float], list[tuple[EventKind, str]]]:
+        """The values to send for ``state`` and the events raised on the way."""
+        events: list[tuple[EventKind, str]] = []
+        if not state.has_positions:
+            return self._zero, events  # RSI 2 first frame: nothing to correct yet
+        if self.start_tcp_mm is None:
+            self._capture(state)
+            if not self._relative:
+                return self._zero, events  # absolute: the first reply is 0
+        wanted = None if self.stopped or command is None else self._ask(command, state, events)
+        target = self._target(wanted)
+        total = self._limit(target, events)
+        if self._relative:
+            sent = [t - s for t, s in zip(total, self.total, strict=True)]
+        else:
+            sent = list(total)
+        self.total = total
+        self.last_sent = tuple(sent)
+        return sent, events
+
+    def _capture(self, state: RobState) -> None:
+        """Take the reference and the start TCP from the first full packet."""
+        setpoint = self._config.absolute_reference == "setpoint"
+        if self._config.correction == "cartesian":
+            pair = (state.rsol_mm_deg, state.rist_mm_deg)
+        else:
+            pair = (state.aspos_deg, state.aipos_deg)
+        first, second = pair if setpoint else pair[::-1]
+        self.reference = first if first is not None else second
+        tcp = state.rsol_mm_deg if setpoint else state.rist_mm_deg
+        tcp = tcp or state.rist_mm_deg or state.rsol_mm_deg
+        self.start_tcp_mm = (tcp[0], tcp[1], tcp[2]) if tcp is not None else (0.0, 0.0, 0.0)
+
+    def _ask(
+        self, command: MotionCommand, state: RobState, events: list[tuple[EventKind, str]]
+    ) -> Sequence[float] | None:
+        """The command's value, or None when it fails (reported)."""
+        try:
+            values = command(state)
+        except Exception as error:  # noqa: BLE001 (a failing command holds still, reported)
+            events.append((EventKind.COMMAND_FAILED, f"command raised {error!r}"))
+            return None
+        if values is None:
+            return None
+        if len(values) != 6:
+            events.append((EventKind.COMMAND_FAILED, f"command gave {len(values)} values, not 6"))
+            return None
+        if not all(math.isfinite(v) for v in values):
+            events.append((EventKind.NOT_FINITE, f"command {tuple(values)} refused"))
+            return None
+        return values
+
+    def _target(self, wanted: Sequence[float] | None) -> list[float]:
+        """The total correction asked for; a stall holds (relative 0, absolute the last)."""
+        if wanted is None:
+            return list(self.total)
+        if self._relative:
+            return [t + w for t, w in zip(self.total, wanted, strict=True)]
+        return [float(w) for w in wanted]
+
+    def _limit(self, target: list[float], events: list[tuple[EventKind, str]]) -> list[float]:
+        """Total limit, workspace box, then the step from the last total; clamps reported."""
+        limited = [max(-m, min(m, t)) for t, m in zip(target, self._max_total, strict=True)]
+        limited = self._box(limited)
+        stepped = [
+            last + max(-m, min(m, t - last))
+            for t, last, m in zip(limited, self.total, self._max_step, strict=True)
+        ]
+        if any(abs(a - b) > CLAMP_TOLERANCE for a, b in zip(stepped, target, strict=True)):
+            events.append((EventKind.CLAMPED, _clamp_message(target, limited, stepped)))
+        return stepped
+
+    def _box(self, total: list[float]) -> list[float]:
+        """Keep the TCP inside the workspace box (Cartesian only); holding still is allowed."""
+        config, start = self._config, self.start_tcp_mm
+        low, high = config.workspace_min_mm, config.workspace_max_mm
+        if low is None or high is None or start is None or config.correction != "cartesian":
+            return total
+        for i in range(3):
+            lower, upper = min(low[i] - start[i], 0.0), max(high[i] - start[i], 0.0)
+            total[i] = max(lower, min(upper, total[i]))
+        return total
+
+
+def _clamp_message(target: Sequence[float], limited: Sequence[float], sent: Sequence[float]) -> str:
+    """Which limit changed which component."""
+    parts = []
+    for i, (t, lim, s) in enumerate(zip(target, limited, sent, strict=True)):
+        if abs(t - lim) > CLAMP_TOLERANCE:
+            parts.append(f"component {i} total {t:.6g} -> {lim:.6g} (total/workspace)")
+        elif abs(lim - s) > CLAMP_TOLERANCE:
+            parts.append(f"component {i} total {lim:.6g} -> {s:.6g} (step)")
+    return "; ".join(parts)
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    """Hands each datagram to the endpoint; remembers when the transport let go."""
+
+    def __init__(self, endpoint: RsiEndpoint) -> None:
+        self._endpoint = endpoint
+        self.closed: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
+        self._endpoint._on_datagram(data, (str(addr[0]), int(addr[1])))
+
+    def error_received(self, exc: Exception) -> None:
+        self._endpoint._send_errors += 1
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if not self.closed.done():
+            self.closed.set_result(None)
+
+
+class RsiEndpoint:
+    """The PC side of RSI Ethernet XML on one UDP port; an async context manager.
+
+    :param config: the ``[robot]`` section.
+    :param command: the motion command (see :data:`MotionCommand`); None holds still.
+    :param on_event: called with each :class:`RsiEvent`, inside the packet handler: keep it
+        short (put it on a queue).
+    :raises ~dlod.errors.DeviceError: from :meth:`open` if the address cannot be bound.
+    """
+
+    def __init__(
+        self,
+        config: RsiConfig,
+        command: MotionCommand | None = None,
+        on_event: EventCallback | None = None,
+    ) -> None:
+        self.config = config
+        self.command = command
+        self.events: deque[RsiEvent] = deque(maxlen=EVENTS_KEPT)
+        self._on_event = on_event
+        self._format: SenFormat = config.sen_format()
+        self._corrector = Corrector(config)
+        self._robot_host = _normal_host(config.robot_host)
+        self._cycle_s = config.cycle_ms / 1e3
+        self._sock: socket.socket | None = None
+        self._transport: asyncio.DatagramTransport | None = None
+        self._protocol: _Protocol | None = None
+        self._watchdog: asyncio.Task[None] | None = None
+        self._link_up = asyncio.Event()
+        self._closed = False
+        self._logged_s: dict[EventKind, float] = {}
+        self._foreign_seen: set[tuple[str, int]] = set()
+        self._last_rx_s: float | None = None
+        self._peer: tuple[str, int] | None = None
+        self._last_ipoc: int | None = None
+        self._last_answer_rx_s = -math.inf
+        self._rate = RateMeter(window_s=1.0)
+        self._interarrival = LatencyStats()
+        self._latency = LatencyStats()
+        self._packets = self._answered = self._slow = self._late = self._foreign = 0
+        self._malformed = self._stale = self._superseded = self._empty = self._clamps = 0
+        self._not_finite = self._command_errors = self._send_errors = self._links_lost = 0
+        self._delay: int | None = None
+
+    # -- public API ---------------------------------------------------------------------------
+
+    async def open(self) -> RsiEndpoint:
+        """Bind the socket and start the link watchdog."""
+        if self._closed:
+            raise DeviceError(DEVICE, "the endpoint is closed")
+        if self._transport is not None:
+            return self
+        loop = asyncio.get_running_loop()
+        self._sock = self._bind()
+        try:
+            transport, protocol = await loop.create_datagram_endpoint(
+                lambda: _Protocol(self), sock=self._sock
+            )
+        except BaseException:
+            self._sock.close()
+            raise
+        self._transport, self._protocol = transport, protocol
+        host, port = self.local_address
+        self._watchdog = asyncio.create_task(self._watch(), name=f"rsi watchdog {host}:{port}")
+        logger.info("robot: RSI endpoint listening on %s:%d", host, port)
+        return self
+
+    async def close(self) -> None:
+        """Stop answering, release the socket, end the watchdog; safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._watchdog is not None:
+            self._watchdog.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._watchdog
+        if self._transport is not None and self._protocol is not None:
+            self._transport.close()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(asyncio.shield(self._protocol.closed), CLOSE_TIMEOUT_S)
+        elif self._sock is not None:
+            self._sock.close()
+        self._link_up.clear()
+
+    async def __aenter__(self) -> RsiEndpoint:
+        return await self.open()
+
+    async def __aexit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        await self.close()
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """Where the endpoint listens (the port is the bound one when 0 was asked)."""
+        if self._sock is None:
+            raise DeviceError(DEVICE, "the endpoint is not open")
+        host, port = self._sock.getsockname()[:2]
+        return str(host), int(port)
+
+    @property
+    def link_up(self) -> bool:
+        """Whether the robot is sending (since the first packet, until a silence)."""
+        return self._link_up.is_set()
+
+    @property
+    def robot_address(self) -> tuple[str, int] | None:
+        """The sender the endpoint answers (the locked one), once known."""
+        return self._peer
+
+    @property
+    def reference(self) -> Values6 | None:
+        """Absolute mode's reference (the first full packet's setpoint or actual position)."""
+        return self._corrector.reference
+
+    @property
+    def total_correction(self) -> tuple[float, ...]:
+        """The correction sent so far, from the start pose (mm/deg, or deg)."""
+        return tuple(self._corrector.total)
+
+    async def wait_link_up(self, timeout_s: float) -> None:
+        """Return once the robot sends.
+
+        :raises ~dlod.errors.DeviceTimeoutError: if it does not within ``timeout_s``.
+        """
+        try:
+            await asyncio.wait_for(self._link_up.wait(), timeout_s)
+        except TimeoutError:
+            raise DeviceTimeoutError(DEVICE, "a first <Rob> packet", timeout_s) from None
+
+    def check(self) -> None:
+        """Raise if the link was up and has been lost since.
+
+        :raises ~dlod.errors.LinkLostError: with the silence that declared it.
+        """
+        if self._links_lost and not self.link_up:
+            silence = age_s(self._last_rx_s)
+            raise LinkLostError(DEVICE, f"no <Rob> for {silence:.3f} s", silence_s=silence)
+
+    def stop(self) -> None:
+        """End the correction: every later reply holds still and carries ``Stop`` = 1."""
+        if not self._corrector.stopped:
+            self._corrector.stopped = True
+            self._emit(EventKind.STOP, "stop asked: holding still, Stop = 1", None)
+
+    def stats(self) -> RsiStats:
+        """A snapshot of the live statistics."""
+        return RsiStats(
+            packets=self._packets,
+            answered=self._answered,
+            rate_hz=self._rate.rate_hz(),
+            interarrival=self._interarrival.summary(),
+            reply_latency=self._latency.summary(),
+            slow_replies=self._slow,
+            delay=self._delay,
+            late=self._late,
+            foreign=self._foreign,
+            malformed=self._malformed,
+            stale=self._stale,
+            superseded=self._superseded,
+            empty_frames=self._empty,
+            clamps=self._clamps,
+            not_finite=self._not_finite,
+            command_errors=self._command_errors,
+            send_errors=self._send_errors,
+            links_lost=self._links_lost,
+            link_up=self.link_up,
+            age_s=age_s(self._last_rx_s),
+        )
+
+    # -- the packet path (no await from here on) ----------------------------------------------
+
+    def _on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
+        """Answer the newest robot datagram among this one and those queued behind it."""
+        rx_s = time.monotonic()
+        newest: tuple[RobState, tuple[str, int]] | None = None
+        for payload, source in self._with_queued(data, addr):
+            state = self._accept(payload, source)
+            if state is None:
+                continue
+            if newest is not None:
+                self._superseded += 1
+                if state.ipoc_number <= newest[0].ipoc_number:
+                    continue
+            newest = (state, source)
+        if newest is not None and not self._closed:
+            self._answer(newest[0], newest[1], rx_s)
+
+    def _with_queued(self, data: bytes, addr: Address) -> list[tuple[bytes, Address]]:
+        """This datagram and those already waiting in the socket."""
+        batch = [(data, addr)]
+        sock = self._sock
+        while sock is not None and len(batch) < MAX_DRAIN:
+            try:
+                payload, source = sock.recvfrom(RECEIVE_BYTES)
+            except OSError:  # BlockingIOError: nothing more; others are the transport's
+                break
+            batch.append((payload, (str(source[0]), int(source[1]))))
+        return batch
+
+    def _accept(self, data: bytes, source: tuple[str, int]) -> RobState | None:
+        """The datagram's state if it is the robot's, new and well formed; else counted."""
+        if not self._from_robot(source):
+            return None
+        self._packets += 1
+        self._last_rx_s = time.monotonic()
+        try:
+            state = parse_rob(data)
+        except ProtocolError as error:
+            self._malformed += 1
+            self._emit(EventKind.MALFORMED, str(error), None)
+            return None
+        last = self._last_ipoc
+        if last is not None and state.ipoc_number <= last:
+            if self._last_rx_s - self._last_answer_rx_s < STALE_CYCLES * self._cycle_s:
+                self._stale += 1  # a duplicate or a reordered copy: its cycle is gone
+                return None
+            self._reset_run(keep_peer=True)  # IPOC went back after a pause: RSI restarted
+        return state
+
+    def _from_robot(self, source: tuple[str, int]) -> bool:
+        """The security rule: the configured robot, or the sender locked onto."""
+        host = _normal_host(source[0])
+        if self._robot_host is not None:
+            ok = host == self._robot_host
+            if ok and self._peer is None:
+                self._peer = source
+        elif self._peer is None:
+            self._peer = source
+            ok = True
+        else:
+            ok = source == self._peer
+        if not ok:
+            self._foreign += 1
+            if source not in self._foreign_seen and len(self._foreign_seen) < EVENTS_KEPT:
+                self._foreign_seen.add(source)
+                self._emit(EventKind.FOREIGN, f"dropped datagrams from {source[0]}:{source[1]}")
+        return ok
+
+    def _answer(self, state: RobState, addr: tuple[str, int], rx_s: float) -> None:
+        """Compute, check and send the reply to ``state``, then do the bookkeeping."""
+        if not self._link_up.is_set():
+            self._link_up.set()
+            self._emit(EventKind.LINK_UP, f"robot at {addr[0]}:{addr[1]}", state.ipoc)
+        values, events = self._corrector.reply(state, self.command)
+        reply = self._format.build(state.ipoc, values, stop=self._corrector.stopped)
+        if self._transport is not None:
+            self._transport.sendto(reply, addr)
+        tx_s = time.monotonic()
+        self._count(state, rx_s, tx_s, events)
+
+    def _count(
+        self, state: RobState, rx_s: float, tx_s: float, events: list[tuple[EventKind, str]]
+    ) -> None:
+        """Statistics and events of one answered packet."""
+        self._answered += 1
+        self._rate.tick(tx_s)
+        if self._last_ipoc is not None:
+            self._interarrival.add(rx_s - self._last_answer_rx_s)
+        self._last_ipoc, self._last_answer_rx_s = state.ipoc_number, rx_s
+        latency_s = tx_s - rx_s
+        self._latency.add(latency_s)
+        if latency_s * 1e3 > self.config.reply_warn_ms:
+            self._slow += 1
+            self._emit(EventKind.SLOW_REPLY, f"reply took {latency_s * 1e3:.2f} ms", state.ipoc)
+        if not state.has_positions:
+            self._empty += 1
+        self._delay_growth(state)
+        for kind, message in events:
+            self._clamps += kind is EventKind.CLAMPED
+            self._not_finite += kind is EventKind.NOT_FINITE
+            self._command_errors += kind is EventKind.COMMAND_FAILED
+            self._emit(kind, message, state.ipoc)
+
+    def _delay_growth(self, state: RobState) -> None:
+        """Late answers the robot counted since the last packet (Delay D may reset to 0)."""
+        delay = state.delay
+        if delay is None:
+            return
+        if self._delay is not None and delay > self._delay:
+            self._late += delay - self._delay
+            self._emit(EventKind.LATE, f"Delay D {self._delay} -> {delay}", state.ipoc)
+        self._delay = delay
+
+    def _emit(self, kind: EventKind, message: str, ipoc: str | None = None) -> None:
+        """Record an event, hand it on, log it (rate-limited per kind)."""
+        now_s = time.monotonic()
+        event = RsiEvent(kind, message, now_s, ipoc)
+        self.events.append(event)
+        if now_s - self._logged_s.get(kind, -math.inf) >= LOG_INTERVAL_S:
+            self._logged_s[kind] = now_s
+            logger.log(_QUIET.get(kind, logging.WARNING), "robot: %s: %s", kind.value, message)
+        if self._on_event is not None:
+            try:
+                self._on_event(event)
+            except Exception:  # a failing listener must not stop the replies
+                logger.exception("robot: event callback failed")
+
+    # -- the rest -----------------------------------------------------------------------------
+
+    def _bind(self) -> socket.socket:
+        """A non-blocking UDP socket bound to the configured address."""
+        host, port = self.config.listen_host, self.config.listen_port
+        family = socket.AF_INET6 if ipaddress.ip_address(host).version == 6 else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            sock.setblocking(False)
+            sock.bind((host, port))
+        except OSError as error:
+            sock.close()
+            raise DeviceError(DEVICE, f"cannot listen on {host}:{port}: {error}") from error
+        return sock
+
+    async def _watch(self) -> None:
+        """Declare the link lost after link_lost_s of silence."""
+        period_s = min(self.config.link_lost_s / 5, 0.1)
+        while True:
+            await asyncio.sleep(period_s)
+            silence_s = age_s(self._last_rx_s)
+            if self._link_up.is_set() and silence_s > self.config.link_lost_s:
+                self._lose_link(silence_s)
+
+    def _lose_link(self, silence_s: float) -> None:
+        """The robot went silent: unlock, forget the run, tell the control layer."""
+        self._link_up.clear()
+        self._links_lost += 1
+        peer = self._peer
+        self._reset_run()
+        self._emit(EventKind.LINK_LOST, f"no <Rob> from {peer} for {silence_s:.3f} s", None)
+
+    def _reset_run(self, keep_peer: bool = False) -> None:
+        """Forget the run's reference and IPOCs (and the locked sender); a new run starts."""
+        self._corrector.reset()
+        if not keep_peer:
+            self._peer = None
+        self._last_ipoc = None
+        self._last_answer_rx_s = -math.inf
+        self._delay = None
+
+
+def _normal_host(host: str | None) -> str | None:
+    """An address in canonical form (IPv4-mapped IPv6 as IPv4), to compare senders."""
+    if host is None:
+        return None
+    try:
+        address = ipaddress.ip_address(host)
+    except ValueError:
+        return host
+    if isinstance(address, ipaddress.IPv6Address) and address.ipv4_mapped is not None:
+        return str(address.ipv4_mapped)
+    return str(address)
