@@ -6,6 +6,7 @@ import asyncio
 import contextlib
 import glob
 import logging
+import os
 import socket
 import threading
 import time
@@ -19,6 +20,7 @@ import pytest
 from dlod.drivers.camera import Camera, CameraConfig, Frame, SourceState
 from dlod.errors import ConfigError, DeviceTimeoutError, LinkLostError
 from fakes.camera import FakeCamera, MjpegServer, Renderer
+from fakes.camera import Frame as FakeFrame
 from fakes.camera.demo import demo_camera, demo_scene
 
 RATE_HZ = 25.0
@@ -251,3 +253,136 @@ async def test_a_v4l2_device_delivers_frames(no_leaks):
     assert all(frame.image.ndim in (2, 3) for frame in frames)
     assert stats.width_px > 0
     assert stats.height_px > 0
+
+
+class ScriptedCapture:
+    """A capture that delivers ``frames`` frames, then fails (``None``: never fails)."""
+
+    def __init__(self, frames: int | None, opened: bool = True, period_s: float = 0.005) -> None:
+        self.left = frames
+        self.opened = opened
+        self.period_s = period_s
+        self.released = False
+
+    def isOpened(self) -> bool:  # noqa: N802 - OpenCV's name
+        return self.opened
+
+    def grab(self) -> bool:
+        time.sleep(self.period_s)
+        if self.left is not None:
+            if self.left <= 0:
+                return False
+            self.left -= 1
+        return True
+
+    def retrieve(self) -> tuple[bool, np.ndarray]:
+        return True, np.zeros((4, 6, 3), np.uint8)
+
+    def get(self, prop_id: int) -> float:
+        return {cv2.CAP_PROP_FRAME_WIDTH: 6.0, cv2.CAP_PROP_FRAME_HEIGHT: 4.0}.get(prop_id, 0.0)
+
+    def set(self, prop_id: int, value: float) -> bool:
+        return False
+
+    def release(self) -> None:
+        self.released = True
+
+
+class Script:
+    """An opener that hands out the scripted captures in turn (an exception is raised)."""
+
+    def __init__(self, *steps: ScriptedCapture | Exception) -> None:
+        self.steps = list(steps)
+        self.opened_s: list[float] = []
+        self.captures: list[ScriptedCapture] = []
+
+    def __call__(self, config: CameraConfig) -> ScriptedCapture:
+        self.opened_s.append(time.monotonic())
+        step = self.steps.pop(0) if len(self.steps) > 1 else self.steps[0]
+        if isinstance(step, Exception):
+            raise step
+        self.captures.append(step)
+        return step
+
+
+async def test_failures_are_counted_and_the_link_comes_back(no_leaks):
+    script = Script(
+        ScriptedCapture(frames=3),  # then the read fails
+        ScriptedCapture(frames=0, opened=False),
+        cv2.error("no such device"),
+        ScriptedCapture(frames=None),
+    )
+    settings = config("0", reconnect_initial_s=0.01, reconnect_max_s=0.02)
+    async with Camera(settings, opener=script) as camera:
+        await wait_until(lambda: camera.stats().reconnects == 1)
+        frame = await camera.next_frame(timeout_s=1.0)
+        stats = camera.stats()
+    assert (stats.read_failures, stats.open_failures, stats.reconnects) == (1, 2, 1)
+    assert "no such device" in (stats.last_error or "")
+    assert (frame.width_px, frame.height_px) == (6, 4)
+    assert (stats.width_px, stats.height_px, stats.fourcc, stats.source_fps_hz) == (6, 4, "", 0)
+    assert all(capture.released for capture in script.captures)
+
+
+async def test_the_back_off_doubles_up_to_its_ceiling(no_leaks):
+    script = Script(ScriptedCapture(frames=0, opened=False))
+    settings = config("0", open_timeout_s=0.45, reconnect_initial_s=0.02, reconnect_max_s=0.08)
+    with pytest.raises(DeviceTimeoutError):
+        async with Camera(settings, opener=script):
+            pass
+    waits = np.diff(script.opened_s)
+    assert len(waits) >= 5
+    assert waits[:4] == pytest.approx([0.02, 0.04, 0.08, 0.08], abs=0.015)
+    assert np.all(waits[3:] < 0.08 + 0.03)
+
+
+class FakeCameraCapture:
+    """The in-process fake camera behind the capture interface: no HTTP, no JPEG."""
+
+    def __init__(self, camera: FakeCamera) -> None:
+        self.camera = camera
+        self.frame: FakeFrame | None = None
+
+    def isOpened(self) -> bool:  # noqa: N802 - OpenCV's name
+        return not self.camera.closed
+
+    def grab(self) -> bool:
+        after = -1 if self.frame is None else self.frame.index
+        self.frame = self.camera.wait_frame(after, timeout_s=1.0)
+        return self.frame is not None
+
+    def retrieve(self) -> tuple[bool, np.ndarray | None]:
+        return (
+            self.frame is not None,
+            None if self.frame is None else self.frame.rendering.image_bgr,
+        )
+
+    def get(self, prop_id: int) -> float:
+        return {cv2.CAP_PROP_FPS: RATE_HZ}.get(prop_id, 0.0)
+
+    def set(self, prop_id: int, value: float) -> bool:
+        return False
+
+    def release(self) -> None:
+        pass
+
+
+async def test_the_in_process_fake_camera_as_a_backend(renderer, no_leaks):
+    with fake_camera(renderer) as cam:
+        async with Camera(config("0"), opener=lambda _: FakeCameraCapture(cam)) as camera:
+            frame = await camera.next_frame(timeout_s=1.0)
+            newest = cam.latest()
+            stats = camera.stats()
+    assert newest is not None
+    assert newest.index - 1 <= frame.index <= newest.index
+    assert frame.image.shape == (480, 640, 3)
+    assert stats.source_fps_hz == RATE_HZ
+
+
+async def test_a_missing_v4l2_device_never_opens(no_leaks, monkeypatch):
+    monkeypatch.setenv("OPENCV_VIDEOIO_V4L_SELECT_TIMEOUT", "")  # restored (or removed) after
+    monkeypatch.delenv("OPENCV_VIDEOIO_V4L_SELECT_TIMEOUT")
+    with pytest.raises(DeviceTimeoutError, match="opening /dev/video99 within 300 ms"):
+        async with Camera(config("/dev/video99", open_timeout_s=0.3, read_timeout_s=1.5)):
+            pass
+    assert os.environ["OPENCV_VIDEOIO_V4L_SELECT_TIMEOUT"] == "2"  # whole seconds, rounded up

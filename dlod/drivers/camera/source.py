@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import enum
 import logging
+import math
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -33,6 +35,7 @@ from dlod.errors import ConfigError
 _logger = logging.getLogger(__name__)
 
 JOIN_POLL_S = 0.01  # how often an async close looks whether the worker has ended
+V4L2_SELECT_TIMEOUT_ENV = "OPENCV_VIDEOIO_V4L_SELECT_TIMEOUT"  # OpenCV's V4L2 grab() wait, s
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,11 +119,22 @@ def open_capture(config: CameraConfig) -> Capture:
         round(config.read_timeout_s * 1000),
     ]
     if backend != cv2.CAP_FFMPEG:
-        params = []  # only FFmpeg takes these at open; V4L2 has its own select() timeout
+        params = []  # only FFmpeg takes these at open
+    if backend == cv2.CAP_V4L2:
+        _bound_v4l2_select(config.read_timeout_s)
     capture: Capture = cv2.VideoCapture(spec.target, backend, params)
     if capture.isOpened() and spec.kind is SourceKind.DEVICE:
         _ask_format(capture, config)
     return capture
+
+
+def _bound_v4l2_select(read_timeout_s: float) -> None:
+    """Bound V4L2's grab() wait (OpenCV's default is 10 s) unless the operator already did.
+
+    OpenCV reads ``OPENCV_VIDEOIO_V4L_SELECT_TIMEOUT`` (whole seconds) when it first opens a
+    V4L2 device in the process; later changes have no effect.
+    """
+    os.environ.setdefault(V4L2_SELECT_TIMEOUT_ENV, str(max(1, math.ceil(read_timeout_s))))
 
 
 def _ask_format(capture: Capture, config: CameraConfig) -> None:
