@@ -263,13 +263,16 @@ class Corrector:
 
 
 def _clamp_message(target: Sequence[float], limited: Sequence[float], sent: Sequence[float]) -> str:
-    """Which limit changed which component."""
+    """Which limits changed which component (its total from the start pose)."""
     parts = []
     for i, (t, lim, s) in enumerate(zip(target, limited, sent, strict=True)):
+        limits = []
         if abs(t - lim) > CLAMP_TOLERANCE:
-            parts.append(f"component {i} total {t:.6g} -> {lim:.6g} (total/workspace)")
-        elif abs(lim - s) > CLAMP_TOLERANCE:
-            parts.append(f"component {i} total {lim:.6g} -> {s:.6g} (step)")
+            limits.append(f"total/workspace limit {lim:.6g}")
+        if abs(lim - s) > CLAMP_TOLERANCE:
+            limits.append("step limit")
+        if limits:
+            parts.append(f"component {i}: {t:.6g} -> {s:.6g} by {' and '.join(limits)}")
     return "; ".join(parts)
 
 

@@ -1,0 +1,518 @@
+"""The RSI endpoint over real UDP on 127.0.0.1: against the fake controller, and a robot by hand.
+
+The fake (``fakes.robot.FakeRobot``) runs in a thread: LOCKSTEP (simulated time, each cycle
+ends when its answer came) where the test is about what the robot does with the corrections,
+PACED on the wall clock where it is about timing and faults. The hand robot is a plain socket
+on this test's event loop that writes what the public simulators write (``TYPE``, ``" />"``,
+Python float repr, IPOC step 1), so it shares no code with the fake or the codec.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import socket
+import time
+from collections.abc import Sequence
+
+import pytest
+
+from dlod.config import load_section
+from dlod.drivers.kuka_rsi import (
+    Corrector,
+    EventKind,
+    RobState,
+    RsiConfig,
+    RsiEndpoint,
+    RsiEvent,
+)
+from dlod.errors import ConfigError, DeviceError, DeviceTimeoutError, LinkLostError
+from fakes.robot import (
+    CorrectionMode,
+    FakeRobot,
+    LateReason,
+    RobotConfig,
+    RobotStatus,
+    RsiState,
+    StopCause,
+    TimeMode,
+    parse_send_faults,
+)
+
+pytestmark = pytest.mark.usefixtures("no_leaks")
+
+START = (445.0, 0.0, 890.0, 180.0, 0.0, 180.0)
+HOME = (0.0, -90.0, 90.0, 0.0, 90.0, 0.0)
+EXAMPLE = "examples/robot.toml"
+
+
+def config(**changes: object) -> RsiConfig:
+    base: dict[str, object] = {
+        "listen_host": "127.0.0.1",
+        "listen_port": 0,
+        "cycle_ms": 4.0,
+        "link_lost_s": 0.15,
+    }
+    return RsiConfig.model_validate(base | changes)
+
+
+class Recorder:
+    """Collects the endpoint's events."""
+
+    def __init__(self) -> None:
+        self.events: list[RsiEvent] = []
+
+    def __call__(self, event: RsiEvent) -> None:
+        self.events.append(event)
+
+    def kinds(self) -> list[EventKind]:
+        return [e.kind for e in self.events]
+
+
+def fake(port: int, cycles: int, **changes: object) -> FakeRobot:
+    settings: dict[str, object] = {"address": ("127.0.0.1", port), "cycle_s": 0.004}
+    return FakeRobot(RobotConfig(**(settings | changes)), max_cycles=cycles)  # type: ignore[arg-type]
+
+
+def lockstep(port: int, cycles: int, **changes: object) -> FakeRobot:
+    return fake(port, cycles, time_mode=TimeMode.LOCKSTEP, **changes)
+
+
+async def finish(robot: FakeRobot, timeout_s: float = 20.0) -> RobotStatus:
+    """Wait for the robot's run to end without blocking the loop; close it."""
+    await until(lambda: robot.wait(0), timeout_s)
+    robot.close()
+    return robot.status()
+
+
+async def until(condition, timeout_s: float = 5.0) -> None:
+    """Poll ``condition`` until it holds; fail the test after ``timeout_s``."""
+    for _ in range(int(timeout_s / 0.01)):
+        if condition():
+            return
+        await asyncio.sleep(0.01)
+    raise AssertionError(f"not within {timeout_s} s: {condition}")
+
+
+async def run(
+    endpoint_config: RsiConfig,
+    cycles: int,
+    command=None,
+    robot_factory=lockstep,
+    **robot_changes: object,
+) -> tuple[RobotStatus, RsiEndpoint, Recorder]:
+    recorder = Recorder()
+    async with RsiEndpoint(endpoint_config, command, on_event=recorder) as endpoint:
+        robot = robot_factory(endpoint.local_address[1], cycles, **robot_changes)
+        robot.start()
+        status = await finish(robot)
+    return status, endpoint, recorder
+
+
+def ended_by_max_cycles(status: RobotStatus) -> bool:
+    return status.ended is not None and status.ended.cause is StopCause.OPERATOR
+
+
+# -- against the fake controller -------------------------------------------------------------
+
+
+async def test_holds_still_at_4ms_on_the_wall_clock_with_no_late_answer():
+    status, endpoint, _ = await run(config(), 250, robot_factory=fake)
+    assert ended_by_max_cycles(status), status.ended
+    assert status.stats.late == 0
+    assert status.commanded_pose == START
+    stats = endpoint.stats()
+    assert stats.answered == stats.packets == 250
+    assert stats.late == 0
+    assert stats.reply_latency.p50_s < 0.002  # bench/rsi_bench.py measures the tail
+    assert stats.interarrival.p50_s == pytest.approx(0.004, abs=0.001)
+
+
+async def test_relative_increments_move_the_robot():
+    status, endpoint, _ = await run(config(), 100, lambda state: (0.1, 0, -0.05, 0, 0, 0))
+    assert status.stats.answers == 100
+    assert status.commanded_pose[0] == pytest.approx(445.0 + 10.0)
+    assert status.commanded_pose[2] == pytest.approx(890.0 - 5.0)
+    assert endpoint.total_correction[0] == pytest.approx(10.0)
+
+
+async def test_absolute_mode_starts_at_zero_and_a_stall_repeats_the_last_value():
+    asked: list[str] = []
+
+    def command(state: RobState) -> Sequence[float] | None:
+        asked.append(state.ipoc)
+        if len(asked) > 20:
+            return None  # the control layer stalls
+        return (0.1 * len(asked), 0, 0, 0, 0, 0)
+
+    status, endpoint, _ = await run(
+        config(mode="absolute"), 60, command, mode=CorrectionMode.ABSOLUTE
+    )
+    assert status.stats.answers == 60
+    assert status.commanded_pose[0] == pytest.approx(445.0 + 2.0)  # held, never back to 445
+    assert status.state is RsiState.STOPPED
+    assert status.fault is None
+    assert endpoint.reference == START
+    assert asked[0] == "4208237"  # the first packet is answered with 0, without asking
+
+
+async def test_step_and_total_limits_clamp_and_report():
+    status, endpoint, recorder = await run(
+        config(max_step_mm=0.5, max_total_mm=3.0), 40, lambda state: (50.0, 0, 0, 0, 0, 0)
+    )
+    assert status.fault is None  # no "Command velocity", no monitor stop
+    assert status.commanded_pose[0] == pytest.approx(448.0)
+    assert endpoint.stats().clamps == 40
+    clamp = next(e for e in recorder.events if e.kind is EventKind.CLAMPED)
+    assert "step" in clamp.message
+
+
+async def test_workspace_box_stops_the_tcp_at_its_wall():
+    box = {"workspace_min_mm": (0.0, -10.0, 800.0), "workspace_max_mm": (446.0, 10.0, 900.0)}
+    status, _, recorder = await run(config(**box), 30, lambda state: (0.2, 0, 0, 0, 0, 0))
+    assert status.commanded_pose[0] == pytest.approx(446.0)
+    assert EventKind.CLAMPED in recorder.kinds()
+
+
+async def test_nan_and_failing_commands_hold_still_and_are_reported():
+    calls = 0
+
+    def command(state: RobState) -> Sequence[float] | None:
+        nonlocal calls
+        calls += 1
+        if calls % 3 == 0:
+            return (math.nan, 0, 0, 0, 0, 0)
+        if calls % 3 == 1:
+            raise RuntimeError("trajectory not ready")
+        return (0.1, 0, 0, 0, 0, 0, 0)  # seven values
+
+    status, endpoint, recorder = await run(config(), 30, command)
+    assert status.fault is None
+    assert status.stats.answers == 30
+    assert status.commanded_pose == START
+    stats = endpoint.stats()
+    assert stats.not_finite == 10
+    assert stats.command_errors == 20
+    assert {EventKind.NOT_FINITE, EventKind.COMMAND_FAILED} <= set(recorder.kinds())
+
+
+async def test_stop_sends_the_stop_element_and_the_robot_ends_the_correction():
+    endpoint_ref: list[RsiEndpoint] = []
+
+    def command(state: RobState) -> Sequence[float] | None:
+        if int(state.ipoc) >= 4208236 + 20:
+            endpoint_ref[0].stop()
+        return (0.1, 0, 0, 0, 0, 0)
+
+    recorder = Recorder()
+    async with RsiEndpoint(config(), command, on_event=recorder) as endpoint:
+        endpoint_ref.append(endpoint)
+        robot = lockstep(endpoint.local_address[1], 200)
+        robot.start()
+        status = await finish(robot)
+    assert status.state is RsiState.STOPPED
+    assert status.ended is not None
+    assert status.ended.cause is StopCause.STOP_ELEMENT
+    assert status.cycle == 21
+    assert EventKind.STOP in recorder.kinds()
+
+
+@pytest.mark.parametrize(
+    ("spec", "late_at_most"),
+    [
+        ("drop@20:5", 5),
+        ("delay=6@20:3", 6),
+        ("duplicate@10:20", 0),
+        ("reorder@20:3", 6),
+        ("jitter=2@0:*", 2),
+        ("silence@20:10", 10),
+    ],
+)
+async def test_faults_are_reported_and_answers_stay_in_time(spec, late_at_most):
+    status, endpoint, _ = await run(
+        config(cycle_ms=12.0, link_lost_s=0.5),
+        100,
+        robot_factory=fake,
+        cycle_s=0.012,
+        faults=parse_send_faults(spec),
+    )
+    assert ended_by_max_cycles(status), status.ended
+    assert status.stats.late <= late_at_most, status.stats.late_by_reason
+    assert status.stats.late_by_reason.get(LateReason.WRONG_IPOC, 0) <= late_at_most
+    stats = endpoint.stats()
+    assert stats.answered >= 100 - late_at_most - 1
+    assert stats.links_lost == 0
+    if spec.startswith("duplicate"):
+        assert stats.stale + stats.superseded >= 20
+    if spec.startswith(("drop", "silence")):
+        assert stats.late == status.stats.late  # Delay D growth seen by the endpoint
+
+
+async def test_a_silent_robot_is_declared_lost_and_found_again():
+    recorder = Recorder()
+    async with RsiEndpoint(config(link_lost_s=0.1), on_event=recorder) as endpoint:
+        robot = fake(endpoint.local_address[1], 150, faults=parse_send_faults("silence@25:75"))
+        robot.start()
+        await endpoint.wait_link_up(2.0)
+        await until(lambda: endpoint.stats().links_lost)
+        with pytest.raises(LinkLostError, match="no <Rob> for") as lost:
+            endpoint.check()
+        assert lost.value.silence_s is not None
+        assert lost.value.silence_s > 0.1
+        await endpoint.wait_link_up(2.0)
+        endpoint.check()
+        status = await finish(robot)
+        await until(lambda: not endpoint.link_up)
+    assert status.fault is None
+    assert recorder.kinds().count(EventKind.LINK_LOST) == 2
+    assert recorder.kinds().count(EventKind.LINK_UP) == 2
+
+
+# -- security --------------------------------------------------------------------------------
+
+
+def intruder_rob(ipoc: int) -> bytes:
+    return f'<Rob Type="KUKA"><Delay D="0"/><IPOC>{ipoc}</IPOC></Rob>'.encode()
+
+
+async def test_only_the_configured_robot_is_answered():
+    loop = asyncio.get_running_loop()
+    recorder = Recorder()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
+        intruder.bind(("127.0.0.2", 0))
+        intruder.setblocking(False)
+        async with RsiEndpoint(config(robot_host="127.0.0.1"), on_event=recorder) as endpoint:
+            target = endpoint.local_address
+            for ipoc in range(20):
+                intruder.sendto(intruder_rob(ipoc), target)
+            robot = lockstep(target[1], 100)
+            robot.start()
+            status = await finish(robot)
+            with pytest.raises(TimeoutError):
+                await asyncio.wait_for(loop.sock_recvfrom(intruder, 2048), 0.1)
+    assert status.stats.answers == 100
+    assert endpoint.stats().foreign == 20
+    assert recorder.kinds().count(EventKind.FOREIGN) == 1
+
+
+async def test_without_a_configured_robot_the_first_sender_holds_the_lock_until_lost():
+    loop = asyncio.get_running_loop()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
+        intruder.bind(("127.0.0.2", 0))
+        intruder.setblocking(False)
+        async with RsiEndpoint(config(link_lost_s=0.1)) as endpoint:
+            target = endpoint.local_address
+            robot = fake(target[1], 100)
+            robot.start()
+            await endpoint.wait_link_up(2.0)
+            intruder.sendto(intruder_rob(1), target)
+            status = await finish(robot)
+            assert endpoint.stats().foreign == 1
+            assert status.stats.late == 0
+            await until(lambda: not endpoint.link_up)
+            intruder.sendto(intruder_rob(2), target)  # the lock was released with the link
+            reply, _ = await asyncio.wait_for(loop.sock_recvfrom(intruder, 2048), 1.0)
+            assert endpoint.robot_address == intruder.getsockname()
+    assert reply.endswith(b"<IPOC>2</IPOC></Sen>")
+
+
+# -- a robot written here, in the public simulators' formatting ------------------------------
+
+
+class SimulatorRobot:
+    """The ROS simulators' side: ``TYPE``, ``" />"``, float repr, IPOC step 1, act = start + AK."""
+
+    def __init__(self, target: tuple[str, int]) -> None:
+        self.target = target
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.ipoc = 0
+        self.axes = list(HOME)
+
+    def rob(self, ipoc: int | None = None, empty: bool = False) -> bytes:
+        ipoc = self.ipoc if ipoc is None else ipoc
+        if empty:
+            return f'<Rob TYPE="KUKA"><IPOC>{ipoc}</IPOC></Rob>'.encode()
+        act = " ".join(f'A{i + 1}="{a!r}"' for i, a in enumerate(self.axes))
+        start = " ".join(f'A{i + 1}="{a!r}"' for i, a in enumerate(HOME))
+        return (
+            f'<Rob TYPE="KUKA"><RIst X="0.0" Y="0.0" Z="0.0" A="0.0" B="0.0" C="0.0" />'
+            f'<RSol X="0.0" Y="0.0" Z="0.0" A="0.0" B="0.0" C="0.0" /><AIPos {act} />'
+            f'<ASPos {start} /><Delay D="0" /><IPOC>{ipoc}</IPOC></Rob>'
+        ).encode()
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendto(data, self.target)
+
+    async def receive(self, timeout_s: float = 1.0) -> bytes:
+        loop = asyncio.get_running_loop()
+        data, _ = await asyncio.wait_for(loop.sock_recvfrom(self.sock, 2048), timeout_s)
+        return data
+
+    async def cycle(self, empty: bool = False) -> bytes:
+        self.send(self.rob(empty=empty))
+        reply = await self.receive()
+        assert reply.endswith(f"<IPOC>{self.ipoc}</IPOC></Sen>".encode()), reply
+        if b"<AK " in reply:
+            values = [float(v) for v in _attr_values(reply, "AK")]
+            self.axes = [s + v for s, v in zip(HOME, values, strict=True)]
+        self.ipoc += 1
+        return reply
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def _attr_values(reply: bytes, tag: str) -> list[str]:
+    start = reply.index(f"<{tag} ".encode())
+    element = reply[start : reply.index(b"/>", start)].decode()
+    return [part.split('"')[1] for part in element.split()[1:]]
+
+
+AK_ABSOLUTE = {"mode": "absolute", "correction": "axes", "correction_tag": "AK", "stop_tag": None}
+
+
+async def test_simulator_formatting_absolute_axis_corrections():
+    ramp = lambda state: (0.01 * (state.ipoc_number - 1), 0, 0, 0, 0, 0)  # noqa: E731
+    async with RsiEndpoint(config(**AK_ABSOLUTE), ramp) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            first = await robot.cycle(empty=True)  # RSI 2: IPOC only, answered with zeros
+            for _ in range(50):
+                reply = await robot.cycle()
+        finally:
+            robot.close()
+    assert first.startswith(b'<Sen Type="ImFree"><EStr>dlod</EStr><AK A1="0.000000"')
+    assert b"Stop" not in reply
+    assert robot.axes[0] == pytest.approx(0.49)
+    assert endpoint.reference == HOME
+    assert endpoint.stats().empty_frames == 1
+
+
+async def test_only_the_newest_of_queued_datagrams_is_answered():
+    async with RsiEndpoint(config()) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            for ipoc in (100, 102, 101):  # queued before the loop runs; 101 came late
+                robot.send(robot.rob(ipoc))
+            reply = await robot.receive()
+            with pytest.raises(TimeoutError):
+                await robot.receive(0.1)
+        finally:
+            robot.close()
+    assert reply.endswith(b"<IPOC>102</IPOC></Sen>")
+    assert endpoint.stats().superseded == 2
+
+
+async def test_duplicates_garbage_and_oversize_datagrams_are_not_answered():
+    recorder = Recorder()
+    async with RsiEndpoint(config(), on_event=recorder) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            await robot.cycle()
+            robot.send(robot.rob(0))  # a duplicate of the cycle just answered
+            robot.send(b"<Rob><IPOC>1</IPOC>")
+            robot.send(b"<Rob>" + b" " * 9000 + b"</Rob>")
+            with pytest.raises(TimeoutError):
+                await robot.receive(0.1)
+            await robot.cycle()
+        finally:
+            robot.close()
+    stats = endpoint.stats()
+    assert (stats.stale, stats.malformed, stats.answered) == (1, 2, 2)
+    assert recorder.kinds().count(EventKind.MALFORMED) == 2
+
+
+async def test_a_slow_command_is_counted_and_reported():
+    def slow(state: RobState) -> Sequence[float]:
+        time.sleep(0.003)
+        return (0, 0, 0, 0, 0, 0)
+
+    recorder = Recorder()
+    async with RsiEndpoint(config(reply_warn_ms=1.0), slow, on_event=recorder) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            await robot.cycle()
+        finally:
+            robot.close()
+    assert endpoint.stats().slow_replies == 1
+    assert EventKind.SLOW_REPLY in recorder.kinds()
+
+
+# -- lifecycle and configuration -------------------------------------------------------------
+
+
+async def test_close_twice_and_a_taken_port():
+    endpoint = await RsiEndpoint(config()).open()
+    port = endpoint.local_address[1]
+    with pytest.raises(DeviceError, match=f"cannot listen on 127.0.0.1:{port}"):
+        await RsiEndpoint(config(listen_port=port)).open()
+    await endpoint.close()
+    await endpoint.close()
+    with pytest.raises(DeviceError, match="closed"):
+        await endpoint.open()
+    with pytest.raises(DeviceTimeoutError):
+        async with RsiEndpoint(config()) as silent:
+            await silent.wait_link_up(0.05)
+
+
+def test_the_example_cell_file_loads_and_errors_name_the_key(tmp_path):
+    robot = load_section(EXAMPLE, "robot", RsiConfig)
+    assert robot.listen_port == 49152
+    cell = tmp_path / "cell.toml"
+    cell.write_text('[robot]\nlisten_host = "127.0.0.1"\nmax_step_mm = -1\n')
+    with pytest.raises(ConfigError, match=r"robot\.max_step_mm"):
+        load_section(cell, "robot", RsiConfig)
+    cell.write_text("[robot]\nworkspace_min_mm = [0, 0, 0]\n")
+    with pytest.raises(ConfigError, match="both"):
+        load_section(cell, "robot", RsiConfig)
+    cell.write_text('[robot]\nrobot_host = "kuka.local"\n')
+    with pytest.raises(ConfigError, match=r"robot\.robot_host"):
+        load_section(cell, "robot", RsiConfig)
+
+
+# -- the corrector alone (pure) --------------------------------------------------------------
+
+
+def state(ipoc: int = 1, **values: object) -> RobState:
+    poses: dict[str, object] = {
+        "rist_mm_deg": (1.0, 2.0, 3.0, 0.0, 0.0, 0.0),
+        "rsol_mm_deg": (4.0, 5.0, 6.0, 0.0, 0.0, 0.0),
+        "aipos_deg": (1.0,) * 6,
+        "aspos_deg": (2.0,) * 6,
+    }
+    return RobState(str(ipoc), **(poses | values))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("changes", "reference"),
+    [
+        ({}, (4.0, 5.0, 6.0, 0.0, 0.0, 0.0)),
+        ({"absolute_reference": "actual"}, (1.0, 2.0, 3.0, 0.0, 0.0, 0.0)),
+        ({"correction": "axes"}, (2.0,) * 6),
+        ({"correction": "axes", "absolute_reference": "actual"}, (1.0,) * 6),
+    ],
+)
+def test_absolute_reference_is_the_first_full_packets_setpoint_or_actual(changes, reference):
+    corrector = Corrector(config(mode="absolute", **changes))
+    assert (
+        corrector.reply(
+            state(ipoc=1, rist_mm_deg=None, rsol_mm_deg=None, aipos_deg=None, aspos_deg=None), None
+        )[0]
+        == (0.0,) * 6
+    )
+    assert corrector.reference is None  # the RSI 2 first frame sets nothing
+    sent, _ = corrector.reply(state(), lambda s: (9.0,) * 6)
+    assert tuple(sent) == (0.0,) * 6
+    assert corrector.reference == reference
+
+
+def test_relative_stall_sends_zero_absolute_stall_repeats():
+    relative, absolute = Corrector(config()), Corrector(config(mode="absolute"))
+    for corrector in (relative, absolute):
+        corrector.reply(state(), None)
+        corrector.reply(state(2), lambda s: (0.3, 0, 0, 0, 0, 0))
+    assert relative.reply(state(3), lambda s: None)[0] == [0.0] * 6
+    assert absolute.reply(state(3), lambda s: None)[0] == [0.3, 0, 0, 0, 0, 0]
+    assert relative.total == pytest.approx([0.3, 0, 0, 0, 0, 0])
