@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from dlod.drivers.camera import Camera, CameraConfig, Frame, SourceState
-from dlod.errors import ConfigError, DeviceTimeoutError, LinkLostError
+from dlod.errors import ConfigError, DeviceError, DeviceTimeoutError, LinkLostError
 from fakes.camera import FakeCamera, MjpegServer, Renderer
 from fakes.camera import Frame as FakeFrame
 from fakes.camera.demo import demo_camera, demo_scene
@@ -386,3 +386,12 @@ async def test_a_missing_v4l2_device_never_opens(no_leaks, monkeypatch):
         async with Camera(config("/dev/video99", open_timeout_s=0.3, read_timeout_s=1.5)):
             pass
     assert os.environ["OPENCV_VIDEOIO_V4L_SELECT_TIMEOUT"] == "2"  # whole seconds, rounded up
+
+
+async def test_an_unexpected_error_in_the_worker_is_raised_not_hung(no_leaks, caplog):
+    script = Script(RuntimeError("a bug in the opener"))
+    with pytest.raises(DeviceError, match="capture failed: RuntimeError: a bug in the opener"):
+        async with Camera(config("0"), opener=script):
+            pass
+    assert "capture failed" in caplog.text
+    assert len(script.opened_s) == 1  # not retried

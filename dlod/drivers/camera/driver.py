@@ -80,6 +80,7 @@ class Camera:
         :raises ~dlod.errors.DeviceTimeoutError: no frame within ``open_timeout_s``; the
             cause carries OpenCV's last complaint.
         :raises ~dlod.errors.ConfigError: the source is a recording that does not exist.
+        :raises ~dlod.errors.DeviceError: the capture thread failed on an unexpected error.
         """
         if self._source is not None or self._closed:
             raise RuntimeError(f"{self.name}: open() once per Camera")
@@ -120,6 +121,7 @@ class Camera:
 
         :raises ~dlod.errors.DeviceTimeoutError: none within ``timeout_s``.
         :raises ~dlod.errors.LinkLostError: the camera was closed or the recording ended.
+        :raises ~dlod.errors.DeviceError: the capture thread failed on an unexpected error.
         """
         source = self._opened()
         self._raise_if_over(source)
@@ -189,11 +191,13 @@ class Camera:
             )
 
     def _raise_if_over(self, source: FrameSource) -> None:
-        """LinkLostError once no frame can come any more."""
+        """LinkLostError once no frame can come any more; DeviceError if capture failed."""
         if self._closed:
             raise LinkLostError(self.name, "the camera is closed")
         if source.state is SourceState.ENDED:
             raise LinkLostError(self.name, f"the recording {source.config.source} ended")
+        if source.state is SourceState.FAILED:
+            raise DeviceError(self.name, f"capture failed: {source.last_error}")
 
     async def _watch(self) -> None:
         """Log (and count) the newest frame getting too old, and frames coming back."""

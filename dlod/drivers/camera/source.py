@@ -63,6 +63,7 @@ class SourceState(enum.Enum):
     OPENING = "opening"  # before the first open, or reopening after a failure
     STREAMING = "streaming"  # open and delivering frames
     ENDED = "ended"  # a recording reached its end (loop_file is false)
+    FAILED = "failed"  # the worker ended on an unexpected error (last_error says which)
     CLOSED = "closed"  # close() was called
 
 
@@ -261,6 +262,11 @@ class FrameSource:
         """The worker: capture until stopped or a recording ends, then wake the consumer."""
         try:
             self._capture_loop()
+        except Exception as error:  # the thread's only way to report: the driver raises it
+            _logger.exception("%s: capture failed", self.name)
+            with self._lock:
+                self._last_error = f"{type(error).__name__}: {error}"
+            self._set_state(SourceState.FAILED)
         finally:
             self._notify()
 
@@ -299,7 +305,7 @@ class FrameSource:
         """The opened capture, or None (the failure counted and remembered)."""
         try:
             capture = self._opener(self.config)
-        except cv2.error as error:
+        except (cv2.error, OSError) as error:
             self._failed("open_failures", f"OpenCV failed to open {self._spec}: {error}")
             return None
         if not capture.isOpened():
