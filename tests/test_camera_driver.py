@@ -8,6 +8,7 @@ import glob
 import logging
 import os
 import socket
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -395,3 +396,27 @@ async def test_an_unexpected_error_in_the_worker_is_raised_not_hung(no_leaks, ca
             pass
     assert "capture failed" in caplog.text
     assert len(script.opened_s) == 1  # not retried
+
+
+async def test_frames_from_the_whole_cell_in_a_subprocess(no_leaks):
+    """``python -m fakes.cell``: the plant's camera, served from another process."""
+    argv = ["--scenario", "end-onto-face", "--rsi", "127.0.0.1:9", "--can", "virtual:cam-test"]
+    cell = await asyncio.create_subprocess_exec(
+        *[sys.executable, "-m", "fakes.cell", *argv, "--camera-port", "0", "--seconds", "30"],
+        stdout=asyncio.subprocess.PIPE,
+        stderr=asyncio.subprocess.DEVNULL,
+    )
+    try:
+        assert cell.stdout is not None
+        lines = [(await cell.stdout.readline()).decode().strip() for _ in range(3)]
+        endpoints = dict(line.split(": ", 1) for line in lines)
+        async with Camera(config(endpoints["camera"])) as camera:
+            frames = [await camera.next_frame(timeout_s=1.0) for _ in range(5)]
+            stats = camera.stats()
+    finally:
+        cell.terminate()
+        await cell.wait()
+    assert all(frame.image.shape == (480, 640, 3) for frame in frames)
+    assert np.all(np.diff([frame.capture_s for frame in frames]) > 0)
+    assert stats.fourcc == "MJPG"
+    assert stats.dropped == 0
