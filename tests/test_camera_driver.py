@@ -420,3 +420,71 @@ async def test_frames_from_the_whole_cell_in_a_subprocess(no_leaks):
     assert np.all(np.diff([frame.capture_s for frame in frames]) > 0)
     assert stats.fourcc == "MJPG"
     assert stats.dropped == 0
+
+
+class StallingMjpegServer:
+    """Serves MJPEG by hand: the first client gets three frames and then silence, later ones
+    a frame every 20 ms (a camera that freezes, and one that works after a reconnect)."""
+
+    def __init__(self) -> None:
+        self.jpeg = cv2.imencode(".jpg", np.zeros((48, 64, 3), np.uint8))[1].tobytes()
+        self.listener = socket.create_server(("127.0.0.1", 0))
+        self.listener.settimeout(0.05)
+        self.url = f"http://127.0.0.1:{self.listener.getsockname()[1]}/stream.mjpg"
+        self.stop = threading.Event()
+        self.clients = 0
+        self.thread = threading.Thread(target=self._serve, name="test: stalling mjpeg")
+
+    def __enter__(self) -> StallingMjpegServer:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.stop.set()
+        self.thread.join()
+        self.listener.close()
+
+    def _serve(self) -> None:
+        while not self.stop.is_set():
+            try:
+                client, _ = self.listener.accept()
+            except TimeoutError:
+                continue
+            with client:
+                self.clients += 1
+                self._answer(client, frames=3 if self.clients == 1 else None)
+
+    def _answer(self, client: socket.socket, frames: int | None) -> None:
+        client.recv(4096)
+        head = b"HTTP/1.0 200 OK\r\nContent-Type: multipart/x-mixed-replace; boundary=frame\r\n"
+        part = b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(self.jpeg)
+        with contextlib.suppress(OSError):  # the driver hung up
+            client.sendall(head + b"\r\n")
+            sent = 0
+            while not self.stop.wait(0.02):
+                if frames is None or sent < frames:
+                    client.sendall(part + self.jpeg + b"\r\n")
+                    sent += 1
+                elif self._hung_up(client):
+                    return  # stalled until the driver gave up
+
+    @staticmethod
+    def _hung_up(client: socket.socket) -> bool:
+        try:
+            return client.recv(1, socket.MSG_DONTWAIT | socket.MSG_PEEK) == b""
+        except BlockingIOError:
+            return False
+
+
+async def test_a_frozen_stream_times_out_and_is_reopened(no_leaks):
+    with StallingMjpegServer() as server:
+        settings = config(server.url, read_timeout_s=0.4, max_frame_age_s=0.2, **FAST_RECONNECT)
+        async with Camera(settings) as camera:
+            await wait_until(lambda: camera.stats().reconnects == 1)
+            frame = await camera.next_frame(timeout_s=1.0)
+            stats = camera.stats()
+    assert frame.image.shape == (48, 64, 3)
+    assert server.clients == 2
+    assert stats.read_failures == 1
+    assert stats.stale_events == 1
+    assert "reading" in (stats.last_error or "")
