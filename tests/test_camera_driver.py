@@ -488,3 +488,16 @@ async def test_a_frozen_stream_times_out_and_is_reopened(no_leaks):
     assert stats.read_failures == 1
     assert stats.stale_events == 1
     assert "reading" in (stats.last_error or "")
+
+
+async def test_a_cancelled_close_still_joins_the_worker(no_leaks):
+    script = Script(ScriptedCapture(frames=None, period_s=0.3))  # each grab blocks 0.3 s
+    camera = Camera(config("0"), opener=script)
+    await camera.open()
+    closing = asyncio.create_task(camera.close(), name="test: close")
+    await asyncio.sleep(0.02)
+    closing.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await closing
+    assert not any(thread.name == "camera: capture" for thread in threading.enumerate())
+    await camera.close()

@@ -108,13 +108,11 @@ class Camera:
                 await self._watchdog
         if self._source is not None:
             self._source.stop()
-            while self._source.running:  # at most one blocked read (read_timeout_s)
-                self._wake.clear()
-                with contextlib.suppress(TimeoutError):
-                    async with asyncio.timeout(JOIN_POLL_S):
-                        await self._wake.wait()
-            self._source.close()
-            self._wake.set()
+            try:
+                await self._worker_ended(self._source)
+            finally:  # joins at once; if close() was cancelled, blocks for the rest of a read
+                self._source.close()
+                self._wake.set()
 
     async def next_frame(self, timeout_s: float | None = None) -> Frame:
         """The newest frame not returned before; waits for one (across reconnects).
@@ -189,6 +187,14 @@ class Camera:
             raise DeviceTimeoutError(self.name, f"opening {source.config.source}", timeout_s) from (
                 reason
             )
+
+    async def _worker_ended(self, source: FrameSource) -> None:
+        """Wait, without blocking the loop, for the worker to end (at most one blocked read)."""
+        while source.running:
+            self._wake.clear()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(JOIN_POLL_S):
+                    await self._wake.wait()
 
     def _raise_if_over(self, source: FrameSource) -> None:
         """LinkLostError once no frame can come any more; DeviceError if capture failed."""

@@ -27,7 +27,12 @@ from dlod.errors import DeviceTimeoutError, LinkLostError, OutputError
 HELP = "bring-up: a camera's frame rate, drops, reconnects and frame age"
 REPORT_EVERY_S = 1.0
 _MIN_WAIT_S = 0.001  # never ask the driver for a frame with no time at all
-_OVERRIDES = {"fourcc": str, "width_px": int, "height_px": int, "fps_hz": float}
+_OVERRIDES = {  # config field: (flag, type, metavar)
+    "fourcc": ("--fourcc", str, "CODE"),
+    "width_px": ("--width", int, "PX"),
+    "height_px": ("--height", int, "PX"),
+    "fps_hz": ("--fps", float, "HZ"),
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,12 +40,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     where = parser.add_mutually_exclusive_group(required=True)
     where.add_argument("--source", help='device index ("0"), /dev/videoN, URL or recording file')
     where.add_argument("--config", type=Path, metavar="CELL.toml", help="use its [camera]")
-    parser.add_argument("--seconds", type=float, default=5.0, help="how long to watch")
+    parser.add_argument("--seconds", type=float, default=5.0, help="how long to watch (5)")
     parser.add_argument("--json", action="store_true", help="JSON lines instead of text")
     parser.add_argument("--snapshot", type=Path, metavar="OUT.png", help="write the last frame")
-    for name, kind in _OVERRIDES.items():
-        flag = "--" + name.removesuffix("_px").removesuffix("_hz").replace("_", "-")
-        parser.add_argument(flag, type=kind, dest=name, help=f"ask the device for this {name}")
+    for name, (flag, kind, metavar) in _OVERRIDES.items():
+        parser.add_argument(
+            flag, type=kind, dest=name, metavar=metavar, help=f"ask the device for this {name}"
+        )
 
 
 def run(args: argparse.Namespace) -> int:
