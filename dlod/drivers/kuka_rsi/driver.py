@@ -83,6 +83,9 @@ LOG_INTERVAL_S = 1.0
 CLAMP_TOLERANCE = 1e-9
 """Changes smaller than this (mm or deg) are rounding, not a clamp."""
 
+STOP_WAIT_CYCLES = 3
+"""close() waits this many cycles for a packet to answer with Stop = 1."""
+
 CLOSE_TIMEOUT_S = 1.0
 """close() waits this long for the transport to release its socket."""
 
@@ -365,6 +368,8 @@ class RsiEndpoint:
         """Stop answering, release the socket, end the watchdog; safe to call twice."""
         if self._closed:
             return
+        if self.config.send_stop_on_close and self.config.stop_tag is not None and self.link_up:
+            await self._last_word()
         self._closed = True
         if self._watchdog is not None:
             self._watchdog.cancel()
@@ -609,6 +614,15 @@ class RsiEndpoint:
             sock.close()
             raise DeviceError(DEVICE, f"cannot listen on {host}:{port}: {error}") from error
         return sock
+
+    async def _last_word(self) -> None:
+        """Answer one more packet with Stop = 1 (a few cycles at most)."""
+        self.stop()
+        answered = self._answered
+        for _ in range(4 * STOP_WAIT_CYCLES):
+            if self._answered > answered:
+                return
+            await asyncio.sleep(self._cycle_s / 4)
 
     async def _watch(self) -> None:
         """Declare the link lost after link_lost_s of silence."""
