@@ -13,6 +13,24 @@ import pytest
 LEAK_GRACE_S = 1.0  # threads and sockets a test closed get this long to be gone
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--hardware",
+        action="store_true",
+        help="also run the tests marked hardware (they need the cell's real devices)",
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Skip the tests marked ``hardware`` unless ``--hardware`` was given."""
+    if config.getoption("--hardware"):
+        return
+    skip = pytest.mark.skip(reason="needs real hardware: run with --hardware")
+    for item in items:
+        if "hardware" in item.keywords:
+            item.add_marker(skip)
+
+
 def open_sockets() -> set[str]:
     """The sockets this process holds, as ``socket:[inode]`` (Linux /proc)."""
     found = set()

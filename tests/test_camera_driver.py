@@ -245,8 +245,9 @@ async def test_not_open_is_an_error():
 VIDEO_DEVICES = sorted(glob.glob("/dev/video*"))
 
 
-@pytest.mark.skipif(not VIDEO_DEVICES, reason="no V4L2 device (/dev/video*) on this machine")
+@pytest.mark.hardware
 async def test_a_v4l2_device_delivers_frames(no_leaks):
+    assert VIDEO_DEVICES, "--hardware was given, but there is no /dev/video* here"
     settings = config(VIDEO_DEVICES[0], fourcc="MJPG", width_px=640, height_px=480)
     async with Camera(settings) as camera:
         frames = [await camera.next_frame(timeout_s=2.0) for _ in range(5)]
