@@ -124,12 +124,13 @@ class ProtocolError(DeviceError, ValueError):
 
 
 class DeviceTimeoutError(DeviceError, TimeoutError):
-    """A device did not answer ``request`` within ``timeout_s``."""
+    """A device did not answer ``request`` within ``timeout_s``; ``detail`` says what is known."""
 
-    def __init__(self, device: str, request: str, timeout_s: float) -> None:
+    def __init__(self, device: str, request: str, timeout_s: float, detail: str = "") -> None:
         self.request = request
         self.timeout_s = timeout_s
-        super().__init__(device, f"no reply to {request} within {timeout_s * 1000:.0f} ms")
+        message = f"no reply to {request} within {timeout_s * 1000:.0f} ms"
+        super().__init__(device, f"{message} ({detail})" if detail else message)
 
 
 class LinkLostError(DeviceError):

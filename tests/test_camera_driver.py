@@ -168,7 +168,7 @@ async def test_a_source_that_never_opens_is_a_clear_timeout(no_leaks):
             pass
     assert time.monotonic() - started < 1.5
     assert isinstance(failed.value, TimeoutError)
-    assert "OpenCV cannot open" in str(failed.value.__cause__)
+    assert "OpenCV cannot open" in str(failed.value)
 
 
 async def test_a_missing_recording_is_a_config_error(tmp_path, no_leaks):

@@ -183,10 +183,9 @@ class Camera:
                     self._wake.clear()
                     await self._wake.wait()
         except TimeoutError:
-            reason = DeviceError(self.name, source.last_error or "no frame arrived")
-            raise DeviceTimeoutError(self.name, f"opening {source.config.source}", timeout_s) from (
-                reason
-            )
+            reason = source.last_error or "no frame arrived"
+            request = f"opening {source.config.source}"
+            raise DeviceTimeoutError(self.name, request, timeout_s, reason) from None
 
     async def _worker_ended(self, source: FrameSource) -> None:
         """Wait, without blocking the loop, for the worker to end (at most one blocked read)."""
