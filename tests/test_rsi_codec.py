@@ -218,6 +218,21 @@ def test_fuzz_mutated_datagrams_parse_or_raise_protocol_error(datagram, edits):
         assert values is None or all(math.isfinite(v) for v in values)
 
 
+_FINITE = st.floats(-1e9, 1e9, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(_FINITE, min_size=6, max_size=6), st.sampled_from(['"{}"', "'{}'", '" {} "']))
+def test_the_usual_shape_and_any_other_read_the_same(values, quote):
+    usual = " ".join(f'A{i + 1}="{v!r}"' for i, v in enumerate(values))
+    other = " ".join(
+        f"A{i + 1}={quote.format(repr(v))}" for i, v in reversed(list(enumerate(values)))
+    )
+    for attrs in (usual, other):
+        state = parse_rob(f"<Rob><AIPos {attrs}/><IPOC>1</IPOC></Rob>".encode())
+        assert state.aipos_deg == tuple(values)
+
+
 def test_reply_with_axis_tags_stop_external_and_text():
     sen = SenFormat(
         sen_type="KROSHU",

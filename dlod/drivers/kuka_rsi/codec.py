@@ -74,6 +74,16 @@ _ESCAPES = str.maketrans({"&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;"}
 _POSE_ELEMENTS = {"RIst": CARTESIAN, "RSol": CARTESIAN, "AIPos": AXES, "ASPos": AXES}
 
 
+def _canonical(names: Sequence[str]) -> str:
+    """A pose element with its six attributes in wire order (the controllers' and simulators')."""
+    value = r'"([+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]{1,3})?)"'
+    return "".join(rf"\s+{n}={value}" for n in names) + r"\s*/>"
+
+
+_FAST_POSE = re.compile(rf"<(?:(RIst|RSol){_canonical(CARTESIAN)}|(AIPos|ASPos){_canonical(AXES)})")
+"""The usual shape of a pose element, read in one match; anything else takes the general path."""
+
+
 @dataclass(frozen=True, slots=True)
 class RobState:
     """One ``<Rob>`` datagram: the controller's state in one interpolation cycle.
@@ -241,12 +251,30 @@ class _Reader:
         """Read the root's children up to ``</Rob>``."""
         while True:
             self._skip_text()
+            if self._fast_pose():
+                continue
             closing, name, attrs, empty = self._tag()
             if closing:
                 if name != "Rob":
                     raise _Refused(f"</{name}> closes <Rob>")
                 return
             self._element(name, attrs, empty)
+
+    def _fast_pose(self) -> bool:
+        """Read a pose element in its usual shape at the position, if there is one."""
+        match = _FAST_POSE.match(self._text, self._pos)
+        if match is None:
+            return False
+        name, offset = (match[1], 2) if match[1] else (match[8], 9)
+        if name in self._values:
+            raise _Refused(f"<{name}> appears twice")
+        x0, x1, x2, x3, x4, x5 = (float(v) for v in match.groups()[offset - 1 : offset + 5])
+        values = (x0, x1, x2, x3, x4, x5)
+        if not all(abs(v) <= MAX_VALUE for v in values):
+            raise _Refused(f"<{name}> holds a value out of range")
+        self._values[name] = values
+        self._pos = match.end()
+        return True
 
     def _element(self, name: str, attrs: str, empty: bool) -> None:
         """One child of ``<Rob>``: a known element is read, an unknown one skipped."""

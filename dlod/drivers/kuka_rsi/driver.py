@@ -524,6 +524,8 @@ class RsiEndpoint:
 
     def _from_robot(self, source: tuple[str, int]) -> bool:
         """The security rule: the configured robot, or the sender locked onto."""
+        if source == self._peer:
+            return True
         host = _normal_host(source[0])
         if self._robot_host is not None:
             ok = host == self._robot_host
