@@ -426,6 +426,11 @@ class GaugeAssembler:
             return None
         return join_gauges(first, reply)
 
+    @property
+    def holding(self) -> bool:
+        """True while a first frame waits for its second."""
+        return self._first is not None
+
     def reset(self) -> None:
         """Forget a half reading (after a timeout or a reconnect)."""
         self._first = None
