@@ -110,7 +110,8 @@ class FtSample:
     All wrenches are in the sensor frame S, forces in N, moments in N·m, as the tool loads the
     sensor. ``raw`` is ``C · sg / Cp`` with the gauge offsets in it; ``tared`` is raw minus the
     bias and minus the tool's gravity (when configured); ``filtered`` is tared through the
-    configured filter (equal to tared without one).
+    configured filter (equal to tared without one). ``bus_timestamp_s`` is the interface's
+    own stamp (wall time for socketcand, slcan and virtual; the kernel's for socketcan).
     """
 
     stamp_s: float
@@ -121,6 +122,7 @@ class FtSample:
     raw: Wrench
     tared: Wrench
     filtered: Wrench
+    bus_timestamp_s: float = 0.0  # the interface's stamp of the last frame (its own clock)
 
     @property
     def critical(self) -> Status:
@@ -767,7 +769,7 @@ class FtDriver:
             self._event(FtEventKind.PROTOCOL, str(error), error)
             return
         if isinstance(reply, GaugesFirst | GaugesSecond):
-            self._on_gauge_frame(reply, stamp_s)
+            self._on_gauge_frame(reply, stamp_s, msg.timestamp)
         elif reply is not None:
             self._on_reply(reply)
 
@@ -780,14 +782,16 @@ class FtDriver:
         if len(waiter.replies) == waiter.count:
             waiter.future.set_result(waiter.replies)
 
-    def _on_gauge_frame(self, reply: GaugesFirst | GaugesSecond, stamp_s: float) -> None:
+    def _on_gauge_frame(
+        self, reply: GaugesFirst | GaugesSecond, stamp_s: float, bus_timestamp_s: float
+    ) -> None:
         """Assemble readings; a lost frame is an event."""
         before = self._assembler.incomplete
         reading = self._assembler.feed(reply)
         if self._assembler.incomplete != before:
             self._incomplete()
         if reading is not None and self._calibration is not None:
-            self._on_reading(reading, self._calibration, stamp_s)
+            self._on_reading(reading, self._calibration, stamp_s, bus_timestamp_s)
 
     def _incomplete(self) -> None:
         """Count and report a reading that lost one of its two frames."""
@@ -795,7 +799,13 @@ class FtDriver:
         error = ProtocolError(DEVICE, "gauge reading lost one of its two frames")
         self._event(FtEventKind.INCOMPLETE, str(error), error)
 
-    def _on_reading(self, reading: GaugeReading, calibration: Calibration, stamp_s: float) -> None:
+    def _on_reading(
+        self,
+        reading: GaugeReading,
+        calibration: Calibration,
+        stamp_s: float,
+        bus_timestamp_s: float,
+    ) -> None:
         """Convert, tare, filter and hand out one reading."""
         raw = calibration.wrench(reading.gauges)
         tared = raw - self._bias - self._gravity
@@ -810,6 +820,7 @@ class FtDriver:
             Wrench.from_array(raw),
             Wrench.from_array(tared),
             Wrench.from_array(filtered),
+            bus_timestamp_s,
         )
         self._account(sample)
         self._hand_out(sample)
