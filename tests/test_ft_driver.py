@@ -31,6 +31,7 @@ from fakes.ft_sensor import (
     SlcanAdapter,
     SocketcandHub,
     VirtualBusSensor,
+    thermistor_counts,
 )
 from tests.ft_doubles import Load
 
@@ -190,6 +191,19 @@ async def test_a_given_bus_is_left_open(served, channel):
         async with FtDriver(virtual(channel), bus=bus) as ft:
             await ft.next_sample()
         bus.send(can.Message(arbitration_id=0x20F, is_extended_id=False))  # still open
+
+
+async def test_diagnostics_read_the_thermistor(ft, sensor):
+    sensor.temperature_c = 35.0
+    assert await ft.read_diagnostic(2) == thermistor_counts(35.0)
+
+
+async def test_reset_board_restores_the_calibration_slot(served, channel, sensor):
+    async with FtDriver(virtual(channel, calibration_slot=0)) as ft:
+        await ft.next_sample()
+        info = await ft.reset_board()
+        assert info.serial_number == "FTSIM001"
+        assert (await ft.next_sample(timeout_s=0.5)).usable
 
 
 # Faults of the fake board

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from collections.abc import Iterator
 
 import pytest
@@ -113,3 +115,25 @@ def test_bus_specs(spec, expected):
 def test_bad_bus_specs(spec):
     with pytest.raises(ConfigError, match="--bus"):
         parse_bus(spec)
+
+
+def test_probe_against_a_hub_in_another_process(capsys):
+    hub = subprocess.Popen(
+        [sys.executable, "-m", "fakes.ft_sensor", "socketcand", "--port", "0"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert hub.stdout is not None
+        line = hub.stdout.readline()  # "fake F/T sensor: socketcand hub on HOST:PORT, bus can0"
+        where = line.split(" on ")[1].split(",")[0]
+        argv = ["probe", "ft", "--bus", f"socketcand:{where}", "--seconds", "0.5", "--json"]
+        assert main(argv) == 0
+    finally:
+        hub.terminate()
+        hub.wait(5)
+        if hub.stdout is not None:
+            hub.stdout.close()
+    report = json.loads(capsys.readouterr().out)
+    assert report["achieved_rate_hz"] > 250  # 500 Hz by default
+    assert report["stats"]["timeouts"] == 0

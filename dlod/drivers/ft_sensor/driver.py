@@ -76,6 +76,8 @@ EVENT_QUEUE_SIZE = 1000
 """Events kept for a reader that does not read; the oldest are dropped (and counted) beyond."""
 STOP_TIMEOUT_S = 1.0
 """Longest wait for the notifier's reader thread at close (it wakes every 0.1 s)."""
+RESET_SILENCE_S = 0.02
+"""Wait after a reset before talking to the board (it is deaf for about 10 ms)."""
 NOTIFIER_TIMEOUT_S = 0.05
 """How often a notifier thread looks at its stop flag."""
 
@@ -504,6 +506,31 @@ class FtDriver:
         """Gravity in the sensor frame after the tool rotated (no effect without a tool mass)."""
         self._gravity_s = np.asarray(gravity_s_m_s2, dtype=np.float64)
         self._gravity = gravity_wrench(self.config.gravity, self._gravity_s)
+
+    # Board commands
+
+    async def read_diagnostic(self, index: int) -> int:
+        """Diagnostic ADC ``index`` in counts (2 thermistor, 3 power; firmware >= 3.8).
+
+        :raises ~dlod.errors.DeviceTimeoutError: no reply.
+        """
+        request = codec.read_diagnostic(index, self.config.base_id)
+        return (await self._ask_one(request, codec.Diagnostic)).counts
+
+    async def reset_board(self) -> FtDeviceInfo:
+        """Reset the board (opcode 0xC), wait out its silence and repeat the start-up.
+
+        The board forgets its calibration slot and stream on a reset; polling goes on, and the
+        readings it misses meanwhile are reply timeouts.
+
+        :raises ~dlod.errors.DeviceTimeoutError: the board does not come back.
+        """
+        self._send(codec.reset(self.config.base_id))
+        await asyncio.sleep(RESET_SILENCE_S)
+        self.info = await self._start_up()
+        if self.config.mode == "stream":
+            self._send(codec.start_stream(self.config.stream_period_ms, self.config.base_id))
+        return self.info
 
     # Events and statistics
 
