@@ -1,6 +1,6 @@
 """RSI reply latency at 4 ms: the endpoint against the fake controller in another process.
 
-    python bench/rsi_bench.py [--cycles 10000] [--cycle-ms 4] [--only idle|load]
+    python bench/rsi_bench.py [--cycles 10000] [--cycle-ms 4] [--only idle|load] [--rt]
 
 For each scenario the fake robot (``fakes.robot.FakeRobot``, PACED on the wall clock) runs in a
 child process and sends ``--cycles`` datagrams; this process runs ``RsiEndpoint`` answering
@@ -8,7 +8,8 @@ each from a precomputed trajectory (a 1 mm sine on X, as the control layer would
 adds a third process spinning a core. Reported: receive-to-send latency inside the endpoint
 (p50/p99/p99.9/max), the robot's late answers (its deadline: before its next cycle) and its own
 overruns (ticks the fake missed; those are not late answers). ``gc.freeze()`` after start-up,
-as the service does; no real-time priority.
+as the service does. ``--rt`` runs the endpoint and the fake robot under SCHED_FIFO (the spinner
+stays SCHED_OTHER), as the systemd unit allows.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import asyncio
 import gc
 import json
 import math
+import os
 import platform
 import subprocess
 import sys
@@ -30,12 +32,20 @@ sys.path.insert(0, str(ROOT))
 from dlod.drivers.kuka_rsi import RobState, RsiConfig, RsiEndpoint  # noqa: E402
 
 SPIN = "while True: pass"
+RT_PRIORITY = 50
 
 
-def robot_child(port: int, cycles: int, cycle_s: float) -> None:
+def real_time() -> None:
+    """SCHED_FIFO for this process (threads started later inherit it)."""
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+
+
+def robot_child(port: int, cycles: int, cycle_s: float, rt: bool) -> None:
     """The fake controller's process: run, then print its counters as JSON."""
     from fakes.robot import FakeRobot, RobotConfig
 
+    if rt:
+        real_time()
     config = RobotConfig(address=("127.0.0.1", port), cycle_s=cycle_s)
     with FakeRobot(config, max_cycles=cycles) as robot:
         robot.wait()
@@ -60,7 +70,7 @@ def trajectory(cycles: int, period_cycles: int = 500) -> list[tuple[float, ...]]
     return [(x[k + 1] - x[k], 0.0, 0.0, 0.0, 0.0, 0.0) for k in range(cycles + 1)]
 
 
-async def scenario(cycles: int, cycle_ms: float, load: bool) -> dict[str, object]:
+async def scenario(cycles: int, cycle_ms: float, load: bool, rt: bool) -> dict[str, object]:
     """One run of ``cycles`` cycles; the endpoint's and the robot's numbers."""
     steps = trajectory(cycles)
     first: list[int] = []
@@ -70,7 +80,9 @@ async def scenario(cycles: int, cycle_ms: float, load: bool) -> dict[str, object
             first.append(state.ipoc_number)
         return steps[min(state.ipoc_number - first[0], cycles)]
 
-    config = RsiConfig(listen_host="127.0.0.1", listen_port=0, cycle_ms=cycle_ms)
+    config = RsiConfig(
+        listen_host="127.0.0.1", listen_port=0, cycle_ms=cycle_ms, reply_warn_ms=cycle_ms
+    )
     try:
         async with RsiEndpoint(config, command) as endpoint:
             gc.collect()
@@ -85,6 +97,7 @@ async def scenario(cycles: int, cycle_ms: float, load: bool) -> dict[str, object
                 str(cycles),
                 "--cycle-ms",
                 str(cycle_ms),
+                *(["--rt"] if rt else []),
                 stdout=asyncio.subprocess.PIPE,
             )
             out, _ = await child.communicate()
@@ -93,18 +106,23 @@ async def scenario(cycles: int, cycle_ms: float, load: bool) -> dict[str, object
         gc.unfreeze()
     robot = json.loads(out)
     latency = stats.reply_latency.as_ms()
-    return {"scenario": "load" if load else "idle", **latency, **robot, "answered": stats.answered}
+    name = ("load" if load else "idle") + (", SCHED_FIFO" if rt else "")
+    return {"scenario": name, **latency, **robot, "over_cycle": stats.slow_replies}
 
 
 def report(rows: list[dict[str, object]], cycle_ms: float) -> None:
     """A Markdown table of the runs."""
     print(f"RSI reply latency, {cycle_ms:g} ms cycle, Python {platform.python_version()}")
-    print("| scenario | cycles | p50 ms | p99 ms | p99.9 ms | max ms | late | fake overruns |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(
+        "| scenario | replies | p50 ms | p99 ms | p99.9 ms | max ms | replies > cycle "
+        "| robot late | fake overruns |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['scenario']} | {r['count']} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | "
-            f"{r['p99.9_ms']:.3f} | {r['max_ms']:.3f} | {r['late']} | {r['overruns']} |"
+            f"{r['p99.9_ms']:.3f} | {r['max_ms']:.3f} | {r['over_cycle']} | {r['late']} | "
+            f"{r['overruns']} |"
         )
 
 
@@ -115,17 +133,20 @@ def main() -> int:
     parser.add_argument("--only", choices=["idle", "load"])
     parser.add_argument("--robot-child", type=int, metavar="PORT", help=argparse.SUPPRESS)
     parser.add_argument("--json", action="store_true", help="one JSON line per scenario")
+    parser.add_argument("--rt", action="store_true", help="SCHED_FIFO for endpoint and robot")
     args = parser.parse_args()
     if args.robot_child is not None:
-        robot_child(args.robot_child, args.cycles, args.cycle_ms / 1e3)
+        robot_child(args.robot_child, args.cycles, args.cycle_ms / 1e3, args.rt)
         return 0
+    if args.rt:
+        real_time()
     loads = [False, True] if args.only is None else [args.only == "load"]
     rows = []
     for load in loads:
         started = time.monotonic()
         spinner = subprocess.Popen([sys.executable, "-c", SPIN]) if load else None
         try:
-            row = asyncio.run(scenario(args.cycles, args.cycle_ms, load))
+            row = asyncio.run(scenario(args.cycles, args.cycle_ms, load, args.rt))
         finally:
             if spinner is not None:
                 spinner.kill()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import math
 import socket
+import sys
 import time
 from collections.abc import Sequence
 
@@ -279,6 +280,26 @@ async def test_a_silent_robot_is_declared_lost_and_found_again():
     assert recorder.kinds().count(EventKind.LINK_UP) == 2
 
 
+async def test_against_the_whole_fake_cell_in_another_process():
+    async with RsiEndpoint(config(cycle_ms=12.0, link_lost_s=0.5)) as endpoint:
+        endpoint.command = lambda state: (0.0, 0.0, -0.01, 0.0, 0.0, 0.0)
+        cell = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "fakes.cell", "--scenario", "end-onto-face",
+            "--rsi", f"127.0.0.1:{endpoint.local_address[1]}", "--can", "socketcand:127.0.0.1:0",
+            "--camera-port", "0", "--seconds", "2",
+            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
+        )  # fmt: skip
+        out, err = await asyncio.wait_for(cell.communicate(), 120)
+        stats = endpoint.stats()
+        moved_mm = endpoint.total_correction[2]
+    assert cell.returncode == 0, err.decode()
+    assert f"rsi: robot sends to 127.0.0.1:{endpoint.local_address[1]}" in out.decode()
+    assert stats.answered >= 100
+    assert (stats.malformed, stats.foreign, stats.links_lost) == (0, 0, 0)
+    assert stats.late <= stats.answered // 50  # the cell shares its core with the physics
+    assert moved_mm == pytest.approx(-0.01 * stats.answered)
+
+
 # -- security --------------------------------------------------------------------------------
 
 
@@ -433,6 +454,24 @@ async def test_duplicates_garbage_and_oversize_datagrams_are_not_answered():
     stats = endpoint.stats()
     assert (stats.stale, stats.malformed, stats.answered) == (1, 2, 2)
     assert recorder.kinds().count(EventKind.MALFORMED) == 2
+
+
+async def test_a_bug_in_the_packet_path_is_counted_and_the_next_packet_answered(caplog):
+    async with RsiEndpoint(config()) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        good_format = endpoint._format
+        endpoint._format = None  # type: ignore[assignment]
+        try:
+            robot.send(robot.rob())
+            with pytest.raises(TimeoutError):
+                await robot.receive(0.1)
+            endpoint._format = good_format
+            robot.ipoc += 1
+            await robot.cycle()
+        finally:
+            robot.close()
+    assert endpoint.stats().internal_errors == 1
+    assert "handling a datagram failed" in caplog.text
 
 
 async def test_a_slow_command_is_counted_and_reported():

@@ -109,8 +109,8 @@ def test_the_line_for_the_readme():
     stats = RsiStats(
         packets=2500, answered=2500, rate_hz=250.0, interarrival=gap, reply_latency=reply,
         slow_replies=0, delay=0, late=0, foreign=3, malformed=0, stale=0, superseded=0,
-        empty_frames=0, clamps=0, not_finite=0, command_errors=0, send_errors=0, links_lost=0,
-        link_up=True, age_s=0.001,
+        long_gaps=0, empty_frames=0, clamps=0, not_finite=0, command_errors=0, send_errors=0,
+        internal_errors=0, links_lost=0, link_up=True, age_s=0.001,
     )  # fmt: skip
     assert format_line(stats, 10.0, final=True) == (
         "total  10.0 s: 2500 packets, 250.0 Hz | interarrival p50 4.00 ms, jitter 0.30 ms | "

@@ -74,6 +74,9 @@ STALE_CYCLES = 4
 """A datagram whose IPOC is not newer than the last answered one, arriving within this many
 cycles of it, is a duplicate or reordered copy: not answered. Later, it starts a new run."""
 
+LONG_GAP_CYCLES = 1.5
+"""An inter-arrival time above this many cycles means robot packets were lost or late."""
+
 EVENTS_KEPT = 256
 """Events kept in :attr:`RsiEndpoint.events`, newest last."""
 
@@ -134,11 +137,13 @@ class RsiStats:
     malformed: int  # robot datagrams that did not parse
     stale: int  # duplicates and reordered copies, not answered
     superseded: int  # queued behind a newer one, not answered
+    long_gaps: int  # inter-arrival above LONG_GAP_CYCLES cycles: robot packets missed
     empty_frames: int  # RSI 2 first frames (IPOC only), answered with zeros
     clamps: int  # replies a limit changed
     not_finite: int  # commands refused for NaN or inf
     command_errors: int  # commands that raised or had the wrong length
     send_errors: int  # sendto failures reported by the OS
+    internal_errors: int  # datagrams whose handling raised (a bug; logged with a traceback)
     links_lost: int  # times the link was declared lost
     link_up: bool
     age_s: float  # of the newest robot packet; inf before the first
@@ -287,7 +292,11 @@ class _Protocol(asyncio.DatagramProtocol):
         self.closed: asyncio.Future[None] = asyncio.get_running_loop().create_future()
 
     def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
-        self._endpoint._on_datagram(data, (str(addr[0]), int(addr[1])))
+        try:
+            self._endpoint._on_datagram(data, (str(addr[0]), int(addr[1])))
+        except Exception:  # a bug here must not end the replies: counted and logged
+            self._endpoint._internal_errors += 1
+            logger.exception("robot: handling a datagram failed")
 
     def error_received(self, exc: Exception) -> None:
         self._endpoint._send_errors += 1
@@ -322,6 +331,7 @@ class RsiEndpoint:
         self._robot_host = _normal_host(config.robot_host)
         self._cycle_s = config.cycle_ms / 1e3
         self._sock: socket.socket | None = None
+        self._address: Address | None = None
         self._transport: asyncio.DatagramTransport | None = None
         self._protocol: _Protocol | None = None
         self._watchdog: asyncio.Task[None] | None = None
@@ -338,6 +348,7 @@ class RsiEndpoint:
         self._latency = LatencyStats()
         self._packets = self._answered = self._slow = self._late = self._foreign = 0
         self._malformed = self._stale = self._superseded = self._empty = self._clamps = 0
+        self._long_gaps = self._internal_errors = 0
         self._not_finite = self._command_errors = self._send_errors = self._links_lost = 0
         self._delay: int | None = None
 
@@ -359,6 +370,8 @@ class RsiEndpoint:
             self._sock.close()
             raise
         self._transport, self._protocol = transport, protocol
+        host, port = self._sock.getsockname()[:2]
+        self._address = (str(host), int(port))
         host, port = self.local_address
         self._watchdog = asyncio.create_task(self._watch(), name=f"rsi watchdog {host}:{port}")
         logger.info("robot: RSI endpoint listening on %s:%d", host, port)
@@ -396,11 +409,10 @@ class RsiEndpoint:
 
     @property
     def local_address(self) -> tuple[str, int]:
-        """Where the endpoint listens (the port is the bound one when 0 was asked)."""
-        if self._sock is None:
+        """Where the endpoint listens (the bound port when 0 was asked); kept after close."""
+        if self._address is None:
             raise DeviceError(DEVICE, "the endpoint is not open")
-        host, port = self._sock.getsockname()[:2]
-        return str(host), int(port)
+        return self._address
 
     @property
     def link_up(self) -> bool:
@@ -462,11 +474,13 @@ class RsiEndpoint:
             malformed=self._malformed,
             stale=self._stale,
             superseded=self._superseded,
+            long_gaps=self._long_gaps,
             empty_frames=self._empty,
             clamps=self._clamps,
             not_finite=self._not_finite,
             command_errors=self._command_errors,
             send_errors=self._send_errors,
+            internal_errors=self._internal_errors,
             links_lost=self._links_lost,
             link_up=self.link_up,
             age_s=age_s(self._last_rx_s),
@@ -562,7 +576,9 @@ class RsiEndpoint:
         self._answered += 1
         self._rate.tick(tx_s)
         if self._last_ipoc is not None:
-            self._interarrival.add(rx_s - self._last_answer_rx_s)
+            gap_s = rx_s - self._last_answer_rx_s
+            self._interarrival.add(gap_s)
+            self._long_gaps += gap_s > LONG_GAP_CYCLES * self._cycle_s
         self._last_ipoc, self._last_answer_rx_s = state.ipoc_number, rx_s
         latency_s = tx_s - rx_s
         self._latency.add(latency_s)
