@@ -475,12 +475,33 @@ async def test_hub_disconnect_is_link_lost_then_the_driver_reconnects(hub, reset
     assert stats.link_losses == 1
 
 
-@pytest.mark.filterwarnings("ignore:unclosed <socket:ResourceWarning")  # python-can's, see below
-async def test_socketcand_hub_not_there_is_a_device_error(no_leaks):
-    # python-can 4.6.1's SocketCanDaemonBus does not close its socket when connect() fails.
-    bus = BusConfig(interface="socketcand", host="127.0.0.1", port=1)
+async def test_a_hub_that_stops_and_comes_back_is_reconnected(sensor, no_leaks):
+    first = SocketcandHub(sensor).start_in_thread()
+    try:
+        async with FtDriver(over_hub(first)) as ft:
+            await ft.next_sample()
+            first.close()  # the daemon stops: reconnects are refused meanwhile
+            await wait_event(ft, FtEventKind.LINK_LOST)
+            await asyncio.sleep(0.3)
+            with SocketcandHub(sensor, port=first.port):
+                await wait_event(ft, FtEventKind.LINK_RESTORED, timeout_s=3.0)
+                assert ft.fresh().usable
+    finally:
+        first.close()
+
+
+@pytest.mark.parametrize(
+    "bus",
+    [
+        BusConfig(interface="socketcand", host="127.0.0.1", port=1),  # no hub there
+        BusConfig(interface="no-such-interface", channel="can0"),
+    ],
+)
+async def test_a_bus_that_does_not_open_is_a_device_error(bus, no_leaks):
+    started = time.monotonic()
     with pytest.raises(DeviceError, match="cannot open the bus"):
         await FtDriver(FtConfig(bus=bus)).start()
+    assert time.monotonic() - started < 2  # not python-can's 10 s of connect retries
 
 
 @pytest.mark.parametrize("link", ["pty", "tcp"])

@@ -31,13 +31,14 @@ import contextlib
 import enum
 import logging
 import math
+import socket
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Self, TypeVar
+from typing import Any, Self, TypeVar
 
 import can
 import numpy as np
@@ -78,6 +79,8 @@ STOP_TIMEOUT_S = 1.0
 """Longest wait for the notifier's reader thread at close (it wakes every 0.1 s)."""
 RESET_SILENCE_S = 0.02
 """Wait after a reset before talking to the board (it is deaf for about 10 ms)."""
+SERVER_CHECK_TIMEOUT_S = 1.0
+"""Longest wait for a socketcand server to accept a connection before the bus is opened."""
 NOTIFIER_TIMEOUT_S = 0.05
 """How often a notifier thread looks at its stop flag."""
 
@@ -578,7 +581,7 @@ class FtDriver:
         if self._given_bus is None:
             kwargs = self.config.bus.kwargs()
             try:
-                self._bus = await _in_thread(lambda: can.Bus(**kwargs), "ft: open bus")
+                self._bus = await _in_thread(lambda: _open_bus(kwargs), "ft: open bus")
             except (can.CanError, OSError, ValueError) as error:
                 raise DeviceError(DEVICE, f"cannot open the bus {kwargs}: {error}") from error
         if self._bus is None:
@@ -918,6 +921,18 @@ class FtDriver:
         if self._loop is None:
             raise RuntimeError("FtDriver is not started")
         return self._loop
+
+
+def _open_bus(kwargs: dict[str, Any]) -> can.BusABC:
+    """``can.Bus(**kwargs)``; a socketcand server is tried first with one quick connect.
+
+    python-can 4.6.1's socketcand client retries a refused connect in a busy loop for 10 s,
+    logging a warning each time; a missing server is found here in one attempt instead.
+    """
+    if kwargs["interface"] == "socketcand":
+        address = (kwargs["host"], kwargs["port"])
+        socket.create_connection(address, timeout=SERVER_CHECK_TIMEOUT_S).close()
+    return can.Bus(**kwargs)
 
 
 def _shutdown(bus: can.BusABC) -> None:
