@@ -256,8 +256,13 @@ class WrenchFilter:
         return self._state
 
 
-class _LinkDown(Exception):  # noqa: N818 - internal control flow, not an error of the API
-    """The poll or watch loop saw the link go; the supervisor takes over."""
+class _LinkDownError(LinkLostError):
+    """The link went while the driver used it; the supervisor takes over (a LinkLostError
+    for callers of the public API, such as :meth:`FtDriver.reset_board`)."""
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(DEVICE, reason)
 
 
 @dataclass
@@ -659,7 +664,7 @@ class FtDriver:
     def _send(self, request: codec.Request, *, quiet: bool = False) -> None:
         """Put a request on the bus; a failing bus is a lost link."""
         if self._bus is None:
-            raise _LinkDown("no bus")
+            raise _LinkDownError("no bus")
         msg = can.Message(
             arbitration_id=request.arbitration_id, is_extended_id=False, data=request.data
         )
@@ -668,7 +673,7 @@ class FtDriver:
         except (can.CanError, OSError) as error:
             if quiet:
                 return
-            raise _LinkDown(f"send failed: {error}") from error
+            raise _LinkDownError(f"send failed: {error}") from error
         self._counts["requests"] += 1
 
     # Supervision
@@ -681,8 +686,8 @@ class FtDriver:
                     await self._stream()
                 else:
                     await self._poll()
-            except _LinkDown as down:
-                self._lose_link(str(down))
+            except _LinkDownError as down:
+                self._lose_link(down.reason)
                 if self._given_bus is None:
                     await self._reconnect()
                 else:
@@ -723,14 +728,14 @@ class FtDriver:
                 self._send(codec.start_stream(self.config.stream_period_ms, self.config.base_id))
 
     def _check_link(self) -> None:
-        """Raise _LinkDown on a bus error, or after link_lost_after_ms without a reading."""
+        """Raise _LinkDownError on a bus error, or after link_lost_after_ms without a reading."""
         if self._bus_error is not None:
             error, self._bus_error = self._bus_error, None
             if self._link_up:
-                raise _LinkDown(f"bus error: {error}")
+                raise _LinkDownError(f"bus error: {error}")
         silence_s = time.monotonic() - self._last_rx_s
         if self._link_up and silence_s * 1e3 > self.config.link_lost_after_ms:
-            raise _LinkDown(f"no reading for {silence_s * 1e3:.0f} ms")
+            raise _LinkDownError(f"no reading for {silence_s * 1e3:.0f} ms")
 
     def _lose_link(self, reason: str) -> None:
         """Report the link lost (once until it is back)."""
@@ -750,7 +755,7 @@ class FtDriver:
             await asyncio.sleep(self.config.reconnect_interval_ms / 1000.0)
             try:
                 await self._connect()
-            except (DeviceError, _LinkDown) as error:
+            except DeviceError as error:  # _LinkDownError included
                 _log.info("ft: reconnect failed: %s", error)
                 continue
             self._counts["reconnects"] += 1
