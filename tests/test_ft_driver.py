@@ -307,6 +307,21 @@ async def test_frames_that_are_not_the_protocol_are_events(ft, channel):
     assert ft.stats().protocol_errors == 1
 
 
+async def test_random_frames_on_the_bus_never_stop_the_driver(ft, channel):
+    rng = np.random.default_rng(4)
+    with can.Bus(interface="virtual", channel=channel) as other:
+        for _ in range(400):
+            ident = int(rng.choice([0x200, 0x201, 0x202, 0x203, 0x205, 0x206, 0x207, 0x20F]))
+            data = rng.integers(0, 256, int(rng.integers(0, 9))).astype(np.uint8).tobytes()
+            other.send(can.Message(arbitration_id=ident, is_extended_id=False, data=data))
+        await asyncio.sleep(0.1)
+    ft.pending_events()
+    await samples(ft, 5)
+    stats = ft.stats()
+    assert stats.protocol_errors > 0
+    assert stats.link_up
+
+
 async def test_drift_with_temperature_is_seen_and_tared_away(ft, sensor):
     await ft.tare(30)
     sensor.temperature_c = 45.0  # 20 °C warmer: about 1 N on some axis (gbionics #45)
