@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import asyncio
 import math
+import subprocess
+import sys
 import time
 from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
@@ -545,3 +547,43 @@ async def test_slcan_unplugged_is_link_lost_and_replugged_is_restored(sensor, no
             adapter.disconnect()
             await wait_event(ft, FtEventKind.LINK_LOST)
             await wait_event(ft, FtEventKind.LINK_RESTORED, timeout_s=3.0)
+
+
+CELL_FAULTS = "ft.silent@1.0:0.5,ft.status=0x0800@2.0:0.3,ft.drop-second@2.6:0.2"
+
+
+@pytest.fixture
+def cell(no_leaks: None) -> Iterator[BusConfig]:
+    """``python -m fakes.cell`` with CELL_FAULTS (scenario time); its F/T bus."""
+    command = [
+        sys.executable, "-m", "fakes.cell", "--scenario", "end-onto-face",
+        "--rsi", "127.0.0.1:9", "--can", "socketcand:127.0.0.1:0", "--camera-port", "-1",
+        "--faults", CELL_FAULTS, "--seconds", "3.2",
+    ]  # fmt: skip
+    process = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
+    try:
+        assert process.stdout is not None
+        where = next(line for line in process.stdout if line.startswith("can: ")).split()[1]
+        _, host, port = where.split(":")
+        yield BusConfig(interface="socketcand", host=host, port=int(port))
+    finally:
+        process.terminate()
+        process.wait(10)
+        if process.stdout is not None:
+            process.stdout.close()
+
+
+async def test_the_whole_cell_in_another_process_with_its_sensor_faults(cell):
+    async with FtDriver(FtConfig(bus=cell, **FAST)) as ft:
+        for kind in (
+            FtEventKind.TIMEOUT,
+            FtEventKind.LINK_LOST,
+            FtEventKind.LINK_RESTORED,
+            FtEventKind.STATUS,  # bit 11 set
+            FtEventKind.STATUS,  # and cleared
+            FtEventKind.INCOMPLETE,
+        ):
+            await wait_event(ft, kind, timeout_s=3.0)
+        assert ft.stats().samples > 300
