@@ -34,6 +34,7 @@ from fakes.robot import (
     LateReason,
     RobotConfig,
     RobotStatus,
+    RobStyle,
     RsiState,
     StopCause,
     TimeMode,
@@ -123,7 +124,9 @@ async def test_holds_still_at_4ms_on_the_wall_clock_with_no_late_answer():
     assert status.stats.late <= status.stats.overruns  # the fake's own pauses, not ours
     assert status.commanded_pose == START
     stats = endpoint.stats()
-    assert stats.answered == stats.packets == 250
+    assert stats.packets == 250
+    assert stats.answered + stats.superseded + stats.stale == 250  # a late pair: newest only
+    assert stats.answered >= 250 - status.stats.overruns - status.stats.late
     assert stats.late <= status.stats.late  # Delay D growth, seen one cycle later
     assert stats.reply_latency.p50_s < 0.002  # bench/rsi_bench.py measures the tail
     assert stats.interarrival.p50_s == pytest.approx(0.004, abs=0.001)
@@ -278,6 +281,39 @@ async def test_a_silent_robot_is_declared_lost_and_found_again():
     assert status.fault is None
     assert recorder.kinds().count(EventKind.LINK_LOST) == 2
     assert recorder.kinds().count(EventKind.LINK_UP) == 2
+
+
+@pytest.mark.parametrize(
+    "formatting",
+    [
+        {"rob_style": RobStyle.SIMULATOR, "ipoc_step": 1},
+        {"empty_first_frame": True, "ipoc_step": 4, "ipoc_digits": 10, "precision": 6},
+    ],
+)
+async def test_every_formatting_of_the_fake_is_answered(formatting):
+    status, endpoint, _ = await run(config(), 50, lambda state: (0.1, 0, 0, 0, 0, 0), **formatting)
+    moved = 49 if formatting.get("empty_first_frame") else 50  # the first frame: no pose
+    assert status.stats.answers == moved  # the fake does not judge the RSI 2 first frame
+    assert status.stats.late == 0
+    assert status.commanded_pose[0] == pytest.approx(445.0 + 0.1 * moved)
+    assert endpoint.stats().empty_frames == (1 if formatting.get("empty_first_frame") else 0)
+
+
+async def test_absolute_mode_survives_dropped_packets_with_holdon():
+    # kuka_experimental PR #119: absolute corrections must never fall back to 0
+    ramp = lambda state: (min(0.05 * (state.ipoc_number - 4208236), 3.0), 0, 0, 0, 0, 0)  # noqa: E731
+    status, endpoint, _ = await run(
+        config(mode="absolute", cycle_ms=12.0),
+        120,
+        ramp,
+        robot_factory=fake,
+        cycle_s=0.012,
+        mode=CorrectionMode.ABSOLUTE,
+        faults=parse_send_faults("drop@30:5"),
+    )
+    assert ended_by_max_cycles(status), status.ended
+    assert status.commanded_pose[0] == pytest.approx(448.0)
+    assert endpoint.stats().late >= 5
 
 
 async def test_against_the_whole_fake_cell_in_another_process():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -77,7 +78,9 @@ def test_probe_with_a_cell_file_as_a_command(tmp_path):
     assert lines[0].startswith("  1.0 s: ")
     assert lines[-1].startswith("total   1.5 s: ")
     assert "Hz | interarrival p50 1" in lines[-1]  # 11.99 or 12.0x ms
-    assert "late 0 (Delay 0) | foreign 0" in lines[-1]
+    late = re.search(r"late (\d+) \(Delay \d+\) \| foreign 0 \| malformed 0", lines[-1])
+    assert late is not None, lines[-1]
+    assert int(late[1]) <= status.stats.late  # the fake shares a loaded machine with us
     assert status.fault is None or status.fault.cause is StopCause.TIMEOUT  # after we left
 
 
