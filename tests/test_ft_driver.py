@@ -268,6 +268,16 @@ async def test_late_replies_are_timeouts(ft, sensor):
     assert ft.stats().timeouts >= 1
 
 
+async def test_a_bias_step_is_a_jump_event_when_watched(served, channel, sensor):
+    async with FtDriver(virtual(channel, gauge_jump_counts=80)) as ft:
+        await samples(ft, 20)
+        assert ft.stats().jumps == 0  # 3 counts of noise
+        sensor.step_bias([0.0, 0.0, 400.0, 0.0, 0.0, 0.0])
+        event = await wait_event(ft, FtEventKind.JUMP)
+        assert "sg2 jumped" in event.message
+        assert ft.stats().jumps == 1
+
+
 async def test_a_bias_step_shows_and_a_new_tare_removes_it(ft, sensor):
     await ft.tare(30)
     sensor.step_bias([400.0] * 6)  # a knock; valkyrie #24, UR #633: re-tare before use

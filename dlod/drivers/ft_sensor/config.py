@@ -106,6 +106,9 @@ class FtConfig(BaseModel):
     tare_on_start: bool = False
     gravity: GravityConfig | None = None
     filter: FilterConfig = Field(default_factory=FilterConfig)
+    gauge_jump_counts: int | None = Field(None, ge=1, le=65535)
+    """Report a gauge that moves more than this between two readings (a knock, a slipped
+    mounting); ATI calls unloaded jumps above 80 counts abnormal. None: not watched."""
     stale_max_age_ms: float = Field(50.0, gt=0.0, le=60_000.0)
     link_lost_after_ms: float = Field(500.0, gt=0.0, le=60_000.0)
     reconnect_interval_ms: float = Field(500.0, gt=0.0, le=60_000.0)

@@ -92,6 +92,7 @@ class FtEventKind(enum.Enum):
     INCOMPLETE = "incomplete"  # a reading lost one of its two frames
     STATUS = "status"  # the status word changed (error set when critical bits are set)
     SATURATED = "saturated"  # a gauge reads its limit: the samples are unusable
+    JUMP = "jump"  # a gauge moved more than gauge_jump_counts between two readings
     PROTOCOL = "protocol"  # a frame with the sensor's id that is no reply
     LINK_LOST = "link_lost"
     LINK_RESTORED = "link_restored"
@@ -168,6 +169,7 @@ class FtStats:
     status_changes: int
     saturated_samples: int
     saturations_per_gauge: tuple[int, ...]
+    jumps: int
     link_losses: int
     reconnects: int
     dropped_events: int
@@ -189,6 +191,7 @@ class FtStats:
             "status_changes": self.status_changes,
             "saturated_samples": self.saturated_samples,
             "saturations_per_gauge": list(self.saturations_per_gauge),
+            "jumps": self.jumps,
             "link_losses": self.link_losses,
             "reconnects": self.reconnects,
             "dropped_events": self.dropped_events,
@@ -373,6 +376,7 @@ class FtDriver:
             "protocol_errors": 0,
             "status_changes": 0,
             "saturated_samples": 0,
+            "jumps": 0,
             "link_losses": 0,
             "reconnects": 0,
             "dropped_events": 0,
@@ -572,6 +576,7 @@ class FtDriver:
             status_changes=c["status_changes"],
             saturated_samples=c["saturated_samples"],
             saturations_per_gauge=tuple(self._per_gauge),
+            jumps=c["jumps"],
             link_losses=c["link_losses"],
             reconnects=c["reconnects"],
             dropped_events=c["dropped_events"],
@@ -864,6 +869,7 @@ class FtDriver:
         """Statistics, link state, status and saturation events for a new sample."""
         if self._latest is not None:
             self._interval.add(sample.stamp_s - self._latest.stamp_s)
+            self._check_jump(self._latest.gauges, sample.gauges)
         self._latest = sample
         self._last_rx_s = sample.stamp_s
         self._rate.tick(sample.stamp_s)
@@ -879,6 +885,18 @@ class FtDriver:
         if bool(sample.saturated) != self._saturated:
             self._saturated = bool(sample.saturated)
             self._saturation_changed(sample.saturated)
+
+    def _check_jump(self, before: Gauges, after: Gauges) -> None:
+        """Report a gauge that moved more than gauge_jump_counts since the last reading."""
+        limit = self.config.gauge_jump_counts
+        if limit is None:
+            return
+        steps = [abs(b - a) for a, b in zip(before, after, strict=True)]
+        gauge = max(range(6), key=steps.__getitem__)
+        if steps[gauge] > limit:
+            self._counts["jumps"] += 1
+            error = DeviceError(DEVICE, f"sg{gauge} jumped {steps[gauge]} counts (limit {limit})")
+            self._event(FtEventKind.JUMP, str(error), error)
 
     def _status_changed(self, status: Status) -> None:
         """Report a new status word; an error when critical bits are set."""
