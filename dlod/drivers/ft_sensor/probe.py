@@ -195,7 +195,7 @@ def _format_summary(summary: dict[str, Any]) -> str:
         f"{stats['samples']} samples in {summary['seconds']:.1f} s: "
         f"{summary['achieved_rate_hz']:.1f} Hz; timeouts {stats['timeouts']}, incomplete "
         f"{stats['incomplete']}, protocol errors {stats['protocol_errors']}, saturated "
-        f"{stats['saturated_samples']}, link losses {stats['link_losses']}"
+        f"{stats['saturated_samples']}, jumps {stats['jumps']}, link losses {stats['link_losses']}"
     )
     axes = summary["axes"]
     kind = "tared" if axes["tared"] else "raw (not tared)"
