@@ -515,6 +515,25 @@ async def test_a_bug_in_the_packet_path_is_counted_and_the_next_packet_answered(
     assert "handling a datagram failed" in caplog.text
 
 
+async def test_stop_holds_still_until_resumed():
+    async with RsiEndpoint(config(), lambda state: (0.1, 0, 0, 0, 0, 0)) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            moving = await robot.cycle()
+            endpoint.stop()
+            stopped = await robot.cycle()
+            endpoint.resume()
+            resumed = await robot.cycle()
+        finally:
+            robot.close()
+    assert b'X="0.100000"' in moving
+    assert b"<Stop>0</Stop>" in moving
+    assert b'X="0.000000"' in stopped
+    assert b"<Stop>1</Stop>" in stopped
+    assert b'X="0.100000"' in resumed
+    assert b"<Stop>0</Stop>" in resumed
+
+
 async def test_a_slow_command_is_counted_and_reported():
     def slow(state: RobState) -> Sequence[float]:
         time.sleep(0.003)

@@ -105,7 +105,7 @@ class EventKind(enum.Enum):
     FOREIGN = "foreign sender"  # a datagram from a sender that is not the robot, dropped
     MALFORMED = "malformed"  # a datagram from the robot that is not a <Rob>, dropped
     SLOW_REPLY = "slow reply"  # receive to send took longer than reply_warn_ms
-    STOP = "stop"  # stop() was asked: Stop = 1 and hold still from now on
+    STOP = "stop"  # stop() was asked (Stop = 1, hold still) or resume() undid it
 
 
 _QUIET = {EventKind.LINK_UP: logging.INFO, EventKind.STOP: logging.INFO}
@@ -454,10 +454,20 @@ class RsiEndpoint:
             raise LinkLostError(DEVICE, f"no <Rob> for {silence:.3f} s", silence_s=silence)
 
     def stop(self) -> None:
-        """End the correction: every later reply holds still and carries ``Stop`` = 1."""
+        """End the correction: every later reply holds still and carries ``Stop`` = 1.
+
+        The stop outlasts the run: a robot that starts RSI again is answered with ``Stop`` = 1
+        until :meth:`resume`.
+        """
         if not self._corrector.stopped:
             self._corrector.stopped = True
             self._emit(EventKind.STOP, "stop asked: holding still, Stop = 1", None)
+
+    def resume(self) -> None:
+        """Undo :meth:`stop`: replies follow the motion command again (``Stop`` = 0)."""
+        if self._corrector.stopped:
+            self._corrector.stopped = False
+            self._emit(EventKind.STOP, "resumed: following the command, Stop = 0", None)
 
     def stats(self) -> RsiStats:
         """A snapshot of the live statistics."""
