@@ -51,6 +51,10 @@ REQUESTS = [
     (codec.start_stream(1000), 0x20A, "03e8"),
     (codec.stop_stream(), 0x20B, ""),
     (codec.read_gauges(base_id=0x7F), 0x7F0, ""),
+    (codec.set_base_id(0x21), 0x20D, "21"),
+    (codec.set_bitrate(250_000), 0x20E, "07"),
+    (codec.set_bitrate(1_000_000), 0x20E, "01"),
+    (codec.set_bitrate(2_000_000), 0x20E, "00"),
     (codec.read_firmware(base_id=0x01), 0x01F, ""),
 ]
 
@@ -70,6 +74,8 @@ def test_requests_are_the_manual_s_bytes(request_, ident, data):
         lambda: codec.start_stream(65536),
         lambda: codec.read_gauges(base_id=0x80),
         lambda: codec.read_diagnostic(256),
+        lambda: codec.set_base_id(0x80),
+        lambda: codec.set_bitrate(125_000),
     ],
 )
 def test_requests_out_of_range_are_refused(build):

@@ -185,6 +185,24 @@ def reset(base_id: int = DEFAULT_BASE_ID) -> Request:
     return Request(request_id(base_id, Opcode.RESET), b"")
 
 
+def set_base_id(new_base_id: int, base_id: int = DEFAULT_BASE_ID) -> Request:
+    """Give the board a new base id (7 bits) from its next power-up; acknowledged empty."""
+    if not 0 <= new_base_id <= 0x7F:
+        raise ValueError(f"new base id must have 7 bits, not {new_base_id:#x}")
+    return Request(request_id(base_id, Opcode.SET_BASE_ID), bytes([new_base_id]))
+
+
+BITRATE_CODES = {2_000_000: 0, 1_000_000: 1, 500_000: 3, 250_000: 7}
+"""Bit rate -> the divisor code of opcode 0xE (rate = 2 Mbit/s / (code + 1))."""
+
+
+def set_bitrate(bitrate: int, base_id: int = DEFAULT_BASE_ID) -> Request:
+    """Set the board's bit rate from its next power-up; acknowledged empty."""
+    if bitrate not in BITRATE_CODES:
+        raise ValueError(f"bit rate must be one of {sorted(BITRATE_CODES)}, not {bitrate}")
+    return Request(request_id(base_id, Opcode.SET_BITRATE), bytes([BITRATE_CODES[bitrate]]))
+
+
 def read_firmware(base_id: int = DEFAULT_BASE_ID) -> Request:
     """Ask for the firmware version."""
     return Request(request_id(base_id, Opcode.READ_FIRMWARE), b"")
