@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import json
 import sys
 from collections.abc import Sequence
@@ -68,8 +67,6 @@ def _add_probe(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     devices = probe.add_subparsers(dest="device", required=True, metavar="DEVICE")
     for name, module_name in _PROBES:
-        if importlib.util.find_spec(module_name) is None:  # the driver is not written yet
-            continue
         module = importlib.import_module(module_name)
         parser = devices.add_parser(name, help=module.HELP, description=module.__doc__)
         module.add_arguments(parser)
