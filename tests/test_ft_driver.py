@@ -12,6 +12,7 @@ import asyncio
 import math
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
@@ -23,6 +24,7 @@ import pytest
 
 from dlod.config import load_section
 from dlod.drivers.ft_sensor import FtConfig, FtDriver, FtEventKind
+from dlod.drivers.ft_sensor import driver as ft_driver
 from dlod.drivers.ft_sensor.codec import Status
 from dlod.drivers.ft_sensor.config import BusConfig, FilterConfig, GravityConfig
 from dlod.drivers.ft_sensor.driver import FtEvent, gravity_wrench
@@ -171,7 +173,7 @@ async def test_a_wrong_calibration_echo_is_refused(channel, no_leaks):
     with can.Bus(interface="virtual", channel=channel) as board:
         config = virtual(channel, calibration_slot=2)
         start = asyncio.ensure_future(FtDriver(config).start())
-        request = await asyncio.to_thread(board.recv, 1.0)
+        request = await ft_driver._in_thread(lambda: board.recv(1.0), "ft-test: recv")
         assert request is not None
         assert request.arbitration_id == 0x206
         board.send(can.Message(arbitration_id=0x206, is_extended_id=False, data=b"\x01"))
@@ -597,3 +599,83 @@ async def test_the_whole_cell_in_another_process_with_its_sensor_faults(cell):
         ):
             await wait_event(ft, kind, timeout_s=3.0)
         assert ft.stats().samples > 300
+
+
+# The event loop is never blocked by the driver's threads
+
+
+async def test_a_cancelled_blocking_call_leaves_the_loop_and_releases_its_result(no_leaks):
+    release = threading.Event()
+    discarded: list[object] = []
+    produced = object()
+
+    def slow() -> object:
+        release.wait(1.0)
+        return produced
+
+    call = asyncio.ensure_future(ft_driver._in_thread(slow, "ft-test: slow", discarded.append))
+    await asyncio.sleep(0.02)
+    started = time.monotonic()
+    call.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await call
+    assert time.monotonic() - started < 0.05  # not the 1 s the call takes
+    assert discarded == []  # still running in its thread
+    release.set()
+    for _ in range(100):
+        if discarded:
+            break
+        await asyncio.sleep(0.01)
+    assert discarded == [produced]  # the thread released it (no_leaks: and ended)
+
+
+async def test_close_during_a_slow_reconnect_does_not_block_the_loop(
+    served, channel, sensor, monkeypatch
+):
+    opened: list[can.BusABC] = []
+    shut: list[can.BusABC] = []
+    real_open, real_shutdown = ft_driver._open_bus, ft_driver._shutdown
+
+    def slow_open(kwargs: dict[str, Any]) -> can.BusABC:
+        if opened:
+            time.sleep(0.6)  # a socket connect to a host that does not answer at once
+        bus = real_open(kwargs)
+        opened.append(bus)
+        return bus
+
+    def recorded_shutdown(bus: can.BusABC) -> None:
+        real_shutdown(bus)
+        shut.append(bus)
+
+    monkeypatch.setattr(ft_driver, "_open_bus", slow_open)
+    monkeypatch.setattr(ft_driver, "_shutdown", recorded_shutdown)
+    ft = FtDriver(virtual(channel))
+    await ft.start()
+    await ft.next_sample()
+    sensor.faults.silent = True
+    await wait_event(ft, FtEventKind.LINK_LOST)
+    await asyncio.sleep(0.2)  # the reconnect's interval is over: the slow open is running
+    gaps: list[float] = []
+
+    async def ticker() -> None:
+        last = time.monotonic()
+        while True:
+            await asyncio.sleep(0.005)
+            now = time.monotonic()
+            gaps.append(now - last)
+            last = now
+
+    ticking = asyncio.create_task(ticker())
+    started = time.monotonic()
+    await ft.close()
+    closed_s = time.monotonic() - started
+    await asyncio.sleep(0.05)
+    ticking.cancel()
+    assert closed_s < 0.3  # the old join waited out the 0.6 s open
+    assert max(gaps) < 0.2
+    for _ in range(75):  # 1.5 s
+        if len(shut) == 2:
+            break
+        await asyncio.sleep(0.02)
+    assert len(opened) == 2  # the first bus and the late one of the cancelled reconnect
+    assert shut == opened  # both shut down, the late one by its own thread

@@ -591,7 +591,7 @@ class FtDriver:
         if self._given_bus is None:
             kwargs = self.config.bus.kwargs()
             try:
-                self._bus = await _in_thread(lambda: _open_bus(kwargs), "ft: open bus")
+                self._bus = await _in_thread(lambda: _open_bus(kwargs), "ft: open bus", _shutdown)
             except (can.CanError, OSError, ValueError) as error:
                 raise DeviceError(DEVICE, f"cannot open the bus {kwargs}: {error}") from error
         if self._bus is None:
@@ -607,11 +607,13 @@ class FtDriver:
     async def _disconnect(self) -> None:
         """Detach the notifier; shut down the bus if the driver opened it."""
         notifier, self._notifier = self._notifier, None
-        if notifier is not None:
-            await _in_thread(lambda: notifier.stop(STOP_TIMEOUT_S), "ft: stop notifier")
+        bus = None
         if self._given_bus is None and self._bus is not None:
             bus, self._bus = self._bus, None
-            await _in_thread(lambda: _shutdown(bus), "ft: shut the bus down")
+        if notifier is not None or bus is not None:
+            # One thread for both: cancelled (close() during a reconnect), it still shuts the
+            # bus down after the notifier, while the event loop goes on.
+            await _in_thread(lambda: _release(notifier, bus), "ft: release the bus")
 
     async def _start_up(self) -> FtDeviceInfo:
         """ATI's start-up: calibration (echo checked), rows, CpF/CpT, units, serial, firmware."""
@@ -958,6 +960,18 @@ def _open_bus(kwargs: dict[str, Any]) -> can.BusABC:
     return can.Bus(**kwargs)
 
 
+def _release(notifier: can.Notifier | None, bus: can.BusABC | None) -> None:
+    """Stop the notifier, then shut the bus down (blocking; either may be None)."""
+    try:
+        if notifier is not None:
+            notifier.stop(STOP_TIMEOUT_S)
+    except Exception as error:  # noqa: BLE001 - the bus is shut down all the same
+        _log.info("ft: notifier stop failed: %s", error)
+    finally:
+        if bus is not None:
+            _shutdown(bus)
+
+
 def _shutdown(bus: can.BusABC) -> None:
     """Shut a bus down even when its link is dead (blocking: pyserial sleeps 0.3 s).
 
@@ -977,25 +991,55 @@ def _shutdown(bus: can.BusABC) -> None:
         sock.close()
 
 
-async def _in_thread(function: Callable[[], _T], name: str) -> _T:
-    """Run a blocking call in a short-lived named thread (nothing stays behind after it)."""
+async def _in_thread(
+    function: Callable[[], _T], name: str, discard: Callable[[_T], None] | None = None
+) -> _T:
+    """Run a blocking call in a short-lived named daemon thread and await its result.
+
+    The event loop never waits for the thread: when the await is cancelled the call goes on
+    in its thread, which ends by itself when the call returns; ``discard(result)`` then
+    releases what the call produced (in that thread), since nobody takes the result.
+    """
     loop = asyncio.get_running_loop()
     future: asyncio.Future[_T] = loop.create_future()
+    lock = threading.Lock()
+    returned: list[_T] = []  # the result once the call returned and the await still waits
+    abandoned = False  # the await was cancelled
 
     def target() -> None:
         try:
             result = function()
         except BaseException as error:  # noqa: BLE001 - handed to the awaiting task
-            loop.call_soon_threadsafe(_settle, future, None, error)
-        else:
-            loop.call_soon_threadsafe(_settle, future, result, None)
+            with lock:
+                if abandoned:
+                    _log.info("ft: %s failed after it was cancelled: %s", name, error)
+                    return
+            with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+                loop.call_soon_threadsafe(_settle, future, None, error)
+            return
+        with lock:
+            left = abandoned
+            if not left:
+                returned.append(result)
+        if not left:
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(_settle, future, result, None)
+        elif discard is not None:
+            discard(result)
 
     thread = threading.Thread(target=target, name=name, daemon=True)
     thread.start()
     try:
-        return await future
-    finally:
-        thread.join()  # at once when done; when cancelled, as long as the call takes
+        result = await future
+    except asyncio.CancelledError:
+        with lock:
+            abandoned = True
+            late = list(returned)  # returned just before the cancel: its settle comes too late
+        if late and discard is not None:
+            threading.Thread(target=discard, args=(late[0],), name=name, daemon=True).start()
+        raise
+    thread.join()  # at once: the thread ends right after handing the result over
+    return result
 
 
 def _settle(future: asyncio.Future[_T], result: _T | None, error: BaseException | None) -> None:
