@@ -550,6 +550,78 @@ async def test_a_slow_command_is_counted_and_reported():
     assert EventKind.SLOW_REPLY in recorder.kinds()
 
 
+def _x(reply: bytes) -> float:
+    return float(reply.split(b' X="')[1].split(b'"')[0])
+
+
+async def test_a_late_duplicate_in_absolute_mode_is_stale_not_a_restart():
+    # a copy of IPOC 5 arriving 30 ms (> 4 cycles) late once restarted the run: X jumped to 0
+    ramp = lambda state: (min(0.5 * state.ipoc_number, 3.0), 0, 0, 0, 0, 0)  # noqa: E731
+    recorder = Recorder()
+    async with RsiEndpoint(config(mode="absolute"), ramp, on_event=recorder) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            for _ in range(10):
+                last = await robot.cycle()
+            reference = endpoint.reference
+            await asyncio.sleep(0.03)
+            robot.send(robot.rob(5))
+            with pytest.raises(TimeoutError):
+                await robot.receive(0.05)
+            after = await robot.cycle()
+        finally:
+            robot.close()
+    assert _x(last) == pytest.approx(3.0)
+    assert _x(after) == pytest.approx(3.0)
+    assert endpoint.reference == reference
+    stats = endpoint.stats()
+    assert (stats.stale, stats.links_lost, stats.answered) == (1, 0, 11)
+    assert recorder.kinds().count(EventKind.LINK_UP) == 1
+
+
+async def test_a_late_duplicate_in_relative_mode_does_not_re_arm_max_total():
+    move = lambda state: (0.5, 0, 0, 0, 0, 0)  # noqa: E731
+    async with RsiEndpoint(config(max_total_mm=1.0), move) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            sent = [_x(await robot.cycle()) for _ in range(5)]
+            await asyncio.sleep(0.03)
+            robot.send(robot.rob(2))
+            with pytest.raises(TimeoutError):
+                await robot.receive(0.05)
+            sent += [_x(await robot.cycle()) for _ in range(5)]
+        finally:
+            robot.close()
+    assert sum(sent) == pytest.approx(1.0)
+    assert endpoint.total_correction[0] == pytest.approx(1.0)
+    assert endpoint.stats().stale == 1
+
+
+async def test_a_genuine_rsi_restart_after_rsi_timeout_starts_a_new_run():
+    recorder = Recorder()
+    offset = lambda state: (1.0, 0, 0, 0, 0, 0)  # noqa: E731
+    endpoint_config = config(mode="absolute", link_lost_s=0.3)
+    async with RsiEndpoint(endpoint_config, offset, on_event=recorder) as endpoint:
+        port = endpoint.local_address[1]
+        first = fake(port, 200, mode=CorrectionMode.ABSOLUTE, timeout=3,
+                     faults=parse_send_faults("drop@30:5"))  # fmt: skip
+        first.start()
+        ended = await finish(first)
+        assert ended.fault is not None
+        assert ended.fault.cause is StopCause.TIMEOUT
+        await asyncio.sleep(1.0)  # RSI_ON again, about a second later: a new IPOC sequence
+        moved = (500.0, 0.0, 890.0, 180.0, 0.0, 180.0)
+        second = fake(port, 50, mode=CorrectionMode.ABSOLUTE, ipoc_start=1000, start_pose=moved)
+        second.start()
+        status = await finish(second)
+        reference = endpoint.reference
+    assert ended_by_max_cycles(status), status.ended
+    assert status.commanded_pose[0] == pytest.approx(501.0)
+    assert reference == moved
+    assert recorder.kinds().count(EventKind.LINK_LOST) == 1
+    assert recorder.kinds().count(EventKind.LINK_UP) == 2
+
+
 # -- lifecycle and configuration -------------------------------------------------------------
 
 

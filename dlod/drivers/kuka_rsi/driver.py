@@ -11,7 +11,10 @@
 ``datagram_received``, with no await, from ``command(state)``, a callable of the control layer
 evaluated for that packet's cycle (precompute the trajectory; it must return in microseconds).
 If several datagrams are queued when the loop gets to them, only the newest (highest IPOC) is
-answered; the others are too late already.
+answered; the others are too late already. While the link is up, a datagram whose IPOC is not
+newer than the last answered one is stale (a duplicate or reordered copy, however late): dropped
+and counted, never taken for an RSI restart. A new run (new reference, totals from zero) starts
+only after the link was lost: ``link_lost_s`` without an accepted packet.
 
 **Corrections** (:class:`Corrector`, pure). ``mode = "relative"``: ``command`` returns this
 cycle's increment; None (stalled) sends 0, i.e. holds still. ``mode = "absolute"``: it returns
@@ -69,10 +72,6 @@ RECEIVE_BYTES = 65535
 
 MAX_DRAIN = 64
 """Datagrams read per wake-up at most; a flood cannot hold the event loop."""
-
-STALE_CYCLES = 4
-"""A datagram whose IPOC is not newer than the last answered one, arriving within this many
-cycles of it, is a duplicate or reordered copy: not answered. Later, it starts a new run."""
 
 LONG_GAP_CYCLES = 1.5
 """An inter-arrival time above this many cycles means robot packets were lost or late."""
@@ -501,6 +500,9 @@ class RsiEndpoint:
     def _on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         """Answer the newest robot datagram among this one and those queued behind it."""
         rx_s = time.monotonic()
+        silence_s = age_s(self._last_rx_s)
+        if self._link_up.is_set() and silence_s > self.config.link_lost_s:
+            self._lose_link(silence_s)  # before the watchdog sees it: this packet starts a run
         newest: tuple[RobState, tuple[str, int]] | None = None
         for payload, source in self._with_queued(data, addr):
             state = self._accept(payload, source)
@@ -540,10 +542,11 @@ class RsiEndpoint:
             return None
         last = self._last_ipoc
         if last is not None and state.ipoc_number <= last:
-            if self._last_rx_s - self._last_answer_rx_s < STALE_CYCLES * self._cycle_s:
-                self._stale += 1  # a duplicate or a reordered copy: its cycle is gone
-                return None
-            self._reset_run(keep_peer=True)  # IPOC went back after a pause: RSI restarted
+            # a duplicate or a reordered copy, however late: its cycle is gone. Never a restart
+            # (that would reset the reference and the totals): a new run starts only after the
+            # link was lost, i.e. link_lost_s without an accepted packet.
+            self._stale += 1
+            return None
         return state
 
     def _from_robot(self, source: tuple[str, int]) -> bool:
@@ -669,11 +672,10 @@ class RsiEndpoint:
         self._reset_run()
         self._emit(EventKind.LINK_LOST, f"no <Rob> from {peer} for {silence_s:.3f} s", None)
 
-    def _reset_run(self, keep_peer: bool = False) -> None:
-        """Forget the run's reference and IPOCs (and the locked sender); a new run starts."""
+    def _reset_run(self) -> None:
+        """Forget the run's reference and IPOCs and the locked sender; a new run starts."""
         self._corrector.reset()
-        if not keep_peer:
-            self._peer = None
+        self._peer = None
         self._last_ipoc = None
         self._last_answer_rx_s = -math.inf
         self._delay = None
