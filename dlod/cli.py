@@ -13,7 +13,7 @@ from typing import Any
 from dlod import __version__
 from dlod.errors import DlodError
 
-EXIT_INPUT_ERROR = 2  # bad input or configuration, reported without a traceback
+EXIT_INPUT_ERROR = 2  # bad input or configuration, or a device that fails: one line, no traceback
 
 _SLOPE_FLAGS = {
     "k": int,
@@ -30,8 +30,9 @@ _OSCILLATION_FLAGS = {"t_min": int, "a_min": float, "n_min": int, "t_max": int}
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dlod`` console script; returns the exit status."""
-    parser = _parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    parser = _parser(with_probes=words[:1] == ["probe"])
+    args = parser.parse_args(words)
     try:
         return int(args.handler(args))
     except DlodError as error:
@@ -39,14 +40,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INPUT_ERROR
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(*, with_probes: bool) -> argparse.ArgumentParser:
+    """The parser; ``with_probes`` imports the drivers (OpenCV, python-can) for ``dlod probe``."""
     parser = argparse.ArgumentParser(
         prog="dlod", description="Robot manipulation of deformable linear objects."
     )
     parser.add_argument("--version", action="version", version=f"dlod {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_detect(commands)
-    _add_probe(commands)
+    _add_probe(commands, with_probes)
     return parser
 
 
@@ -59,12 +61,16 @@ _PROBES = (
 ``run(args) -> int``."""
 
 
-def _add_probe(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def _add_probe(
+    commands: argparse._SubParsersAction[argparse.ArgumentParser], with_probes: bool
+) -> None:
     probe = commands.add_parser(
         "probe",
         help="bring-up: watch one device's link live (rates, latency, errors)",
         description="Open one device as the cell would, watch it and print its statistics.",
     )
+    if not with_probes:  # another command: the drivers need not be imported
+        return
     devices = probe.add_subparsers(dest="device", required=True, metavar="DEVICE")
     for name, module_name in _PROBES:
         module = importlib.import_module(module_name)

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import os
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 
 import pytest
 
@@ -45,8 +46,20 @@ def open_sockets() -> set[str]:
 
 
 @pytest.fixture
-def no_leaks() -> Iterator[None]:
-    """Fail the test if it leaves a thread running or a socket open behind it."""
+async def no_pending_tasks() -> AsyncIterator[None]:
+    """Fail the test if it leaves an asyncio task of its loop pending (checked on that loop)."""
+    before = asyncio.all_tasks()
+    yield
+    await asyncio.sleep(0)  # tasks cancelled at the very end get their last step
+    current = asyncio.current_task()
+    left = asyncio.all_tasks() - before - {current}
+    pending = sorted(task.get_name() for task in left if not task.done())
+    assert not pending, f"asyncio tasks left pending: {pending}"
+
+
+@pytest.fixture
+def no_leaks(no_pending_tasks: None) -> Iterator[None]:
+    """Fail the test if it leaves an asyncio task pending, a thread running or a socket open."""
     threads = set(threading.enumerate())
     sockets = open_sockets()
     yield

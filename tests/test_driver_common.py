@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import pytest
 from pydantic import BaseModel, ConfigDict, Field
@@ -65,3 +67,18 @@ def test_bad_toml_names_the_file_and_line(tmp_path):
         read_toml(cell)
     with pytest.raises(ConfigError, match="cannot read"):
         read_toml(tmp_path / "missing.toml")
+
+
+def test_only_dlod_probe_imports_the_drivers_libraries():
+    check = (
+        "import sys; from dlod.cli import _parser; _parser(with_probes={}); "
+        "print(sorted(m for m in ('cv2', 'can') if m in sys.modules))"
+    )
+    for with_probes, expected in ((False, "[]"), (True, "['can', 'cv2']")):
+        done = subprocess.run(
+            [sys.executable, "-c", check.format(with_probes)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        assert done.stdout.strip() == expected

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import socket
 import threading
 from collections.abc import Iterator
@@ -30,7 +31,7 @@ def test_a_clean_test_passes(no_leaks):
 
 def _leak_check() -> Iterator[None]:
     """The fixture's generator, run by hand so that its failure can be caught."""
-    generator: Iterator[None] = conftest.no_leaks.__wrapped__()  # type: ignore[attr-defined]
+    generator: Iterator[None] = conftest.no_leaks.__wrapped__(None)  # type: ignore[attr-defined]
     return generator
 
 
@@ -56,3 +57,16 @@ def test_the_fixture_fails_on_a_leaked_socket():
         pytest.raises(AssertionError, match="sockets left open"),
     ):
         next(check)
+
+
+async def test_the_fixture_fails_on_a_pending_task():
+    check = conftest.no_pending_tasks.__wrapped__()  # type: ignore[attr-defined]
+    await check.__anext__()
+    stop = asyncio.Event()
+    task = asyncio.get_running_loop().create_task(stop.wait(), name="forgotten")
+    try:
+        with pytest.raises(AssertionError, match="asyncio tasks left pending: \\['forgotten'\\]"):
+            await check.__anext__()
+    finally:
+        stop.set()
+        await task
