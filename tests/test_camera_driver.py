@@ -114,7 +114,7 @@ async def test_a_slow_consumer_gets_the_newest_frame_and_drops_are_counted(rende
             source_newest = camera.stats()
             after = await camera.next_frame(timeout_s=1.0)
     assert newest.index - first.index >= 8  # no backlog: not the frame after the first
-    assert time.monotonic() - newest.capture_s > 0  # stamped in the past, on the same clock
+    assert 0 < time.monotonic() - newest.capture_s < 1.0  # stamped on the monotonic clock
     assert source_newest.dropped >= newest.index - first.index - 2
     assert after.index > newest.index
     assert after.capture_s - newest.capture_s < 3 * PERIOD_S  # it waited for a new one
@@ -143,7 +143,7 @@ async def test_the_stream_survives_the_server_going_away(renderer, no_leaks, cap
                 server = MjpegServer(cam, port=port).start()
                 again = await camera.next_frame(timeout_s=3.0)
                 await wait_until(lambda: not camera.stale)
-                assert camera.fresh_frame() is not None
+                assert camera.fresh_frame().index >= again.index
                 stats = camera.stats()
         finally:
             server.close()
@@ -491,14 +491,18 @@ async def test_a_frozen_stream_times_out_and_is_reopened(no_leaks):
     assert "reading" in (stats.last_error or "")
 
 
-async def test_a_cancelled_close_still_joins_the_worker(no_leaks):
+async def test_a_cancelled_close_never_blocks_the_loop_and_the_worker_still_ends(no_leaks):
     script = Script(ScriptedCapture(frames=None, period_s=0.3))  # each grab blocks 0.3 s
     camera = Camera(config("0"), opener=script)
     await camera.open()
     closing = asyncio.create_task(camera.close(), name="test: close")
     await asyncio.sleep(0.02)
+    cancelled_at = time.monotonic()
     closing.cancel()
     with pytest.raises(asyncio.CancelledError):
         await closing
-    assert not any(thread.name == "camera: capture" for thread in threading.enumerate())
+    assert time.monotonic() - cancelled_at < 0.15  # not the rest of the 0.3 s read
+    await wait_until(
+        lambda: not any(thread.name == "camera: capture" for thread in threading.enumerate())
+    )
     await camera.close()

@@ -64,6 +64,8 @@ def test_a_recording_ends_the_probe_early(tmp_path, capsys, no_leaks):
     assert status == 0
     assert final["seen"] == 10
     assert final["state"] == "ended"
+    assert final["seconds"] < 2.5  # it stopped at the end, not after --seconds 5
+    assert final["mean_rate_hz"] == pytest.approx(10 / final["seconds"])
 
 
 def test_errors_are_one_line_and_exit_2(tmp_path, capsys, no_leaks):

@@ -110,9 +110,11 @@ class Camera:
             self._source.stop()
             try:
                 await self._worker_ended(self._source)
-            finally:  # joins at once; if close() was cancelled, blocks for the rest of a read
-                self._source.close()
+            finally:
                 self._wake.set()
+            self._source.close()  # joins at once: the worker has ended
+            # (cancelled, close() leaves the stopped worker to end after its blocked read on its
+            # own: joining here would block the event loop, and the RSI replies with it)
 
     async def next_frame(self, timeout_s: float | None = None) -> Frame:
         """The newest frame not returned before; waits for one (across reconnects).

@@ -52,9 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Watch the camera for ``--seconds``; 0 when frames came."""
     config = _config(args)
-    seen, last, stats = asyncio.run(_watch(config, args.seconds, args.json))
+    seen, last, stats, elapsed_s = asyncio.run(_watch(config, args.seconds, args.json))
     snapshot = _write_snapshot(args.snapshot, last) if args.snapshot is not None else None
-    summary = _summary(config, args.seconds, seen, stats, snapshot)
+    summary = _summary(config, elapsed_s, seen, stats, snapshot)
     if args.json:
         _print(json.dumps({"final": True, **summary}))
     else:
@@ -74,8 +74,9 @@ def _config(args: argparse.Namespace) -> CameraConfig:
 
 async def _watch(
     config: CameraConfig, seconds: float, as_json: bool
-) -> tuple[int, Frame | None, CameraStats]:
-    """Take every frame for ``seconds``, reporting once a second; (seen, last, final stats)."""
+) -> tuple[int, Frame | None, CameraStats, float]:
+    """Take every frame for ``seconds`` (or until a recording ends), reporting once a second;
+    (seen, last, final stats, seconds watched)."""
     seen, last = 0, None
     async with Camera(config) as camera:
         started_s = time.monotonic()
@@ -91,7 +92,7 @@ async def _watch(
             if time.monotonic() >= report_s:
                 _report(report_s - started_s, camera.stats(), as_json)
                 report_s += REPORT_EVERY_S
-        return seen, last, camera.stats()
+        return seen, last, camera.stats(), time.monotonic() - started_s
 
 
 def _report(t_s: float, stats: CameraStats, as_json: bool) -> None:
@@ -123,7 +124,7 @@ def _write_snapshot(path: Path, frame: Frame | None) -> str:
 def _summary(
     config: CameraConfig, seconds: float, seen: int, stats: CameraStats, snapshot: str | None
 ) -> dict[str, Any]:
-    """The run's result, as the final JSON line."""
+    """The run's result, as the final JSON line; ``seconds``: how long it watched."""
     return {
         "source": config.source,
         "seconds": seconds,
