@@ -483,6 +483,9 @@ def over_hub(hub: SocketcandHub, **fields: Any) -> FtConfig:
 
 async def test_socketcand_polls_at_rate(hub):
     async with FtDriver(over_hub(hub)) as ft:
+        sock = getattr(ft._bus, "_SocketCanDaemonBus__socket", None)
+        assert sock is not None
+        assert sock.gettimeout() == 0.0  # its sendall never waits on the event loop
         rate_hz = await achieved_rate_hz(ft, 0.5)
         stats = ft.stats()
     assert rate_hz > 250
@@ -679,3 +682,30 @@ async def test_close_during_a_slow_reconnect_does_not_block_the_loop(
         await asyncio.sleep(0.02)
     assert len(opened) == 2  # the first bus and the late one of the cancelled reconnect
     assert shut == opened  # both shut down, the late one by its own thread
+
+
+async def test_a_send_that_fails_is_an_event_and_polling_goes_on(served, channel):
+    with can.Bus(interface="virtual", channel=channel) as bus:
+        real_send = bus.send
+        timeouts: list[float | None] = []
+        failing = False
+
+        def send(msg: can.Message, timeout: float | None = None) -> None:
+            timeouts.append(timeout)
+            if failing:
+                raise can.CanOperationError("write buffer full")
+            real_send(msg, timeout)
+
+        bus.send = send  # type: ignore[method-assign]
+        async with FtDriver(virtual(channel), bus=bus) as ft:
+            await ft.next_sample()
+            failing = True
+            event = await wait_event(ft, FtEventKind.SEND_FAILED)
+            assert isinstance(event.error, DeviceError)
+            assert "READ_GAUGES request not sent: write buffer full" in event.message
+            failing = False
+            await ft.next_sample()
+            stats = ft.stats()
+        assert set(timeouts) == {0}  # never waits on the event loop
+        assert stats.send_failures >= 1
+        assert stats.as_dict()["send_failures"] == stats.send_failures

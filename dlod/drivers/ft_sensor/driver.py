@@ -17,7 +17,8 @@ request in flight, reply timeout ``reply_timeout_ms``) or stream (not ATI, opcod
 
 What goes wrong is an :class:`FtEvent` in :meth:`FtDriver.next_event`, never an exception in a
 task: reply timeouts (:class:`~dlod.errors.DeviceTimeoutError`), a reading that lost a frame,
-critical status bits, saturation, frames that are not the protocol
+critical status bits, saturation, requests the bus did not take (``bus.send(msg, timeout=0)``
+on the loop), frames that are not the protocol
 (:class:`~dlod.errors.ProtocolError`), link lost (:class:`~dlod.errors.LinkLostError`: silence
 for ``link_lost_after_ms`` or a bus error; a bus the driver opened is reopened and the start-up
 repeated every ``reconnect_interval_ms``) and link restored. :meth:`FtDriver.fresh` raises
@@ -94,6 +95,7 @@ class FtEventKind(enum.Enum):
     SATURATED = "saturated"  # a gauge reads its limit: the samples are unusable
     JUMP = "jump"  # a gauge moved more than gauge_jump_counts between two readings
     PROTOCOL = "protocol"  # a frame with the sensor's id that is no reply
+    SEND_FAILED = "send_failed"  # a request not put on the bus (buffer full, link down)
     LINK_LOST = "link_lost"
     LINK_RESTORED = "link_restored"
 
@@ -175,6 +177,7 @@ class FtStats:
     dropped_events: int
     status: Status
     link_up: bool
+    send_failures: int = 0  # requests the bus did not take (SEND_FAILED events)
 
     def as_dict(self) -> dict[str, object]:
         """A JSON-friendly dict (latencies in ms)."""
@@ -198,6 +201,7 @@ class FtStats:
             "status": int(self.status),
             "status_flags": status_names(self.status),
             "link_up": self.link_up,
+            "send_failures": self.send_failures,
         }
 
 
@@ -381,6 +385,7 @@ class FtDriver:
             "reconnects": 0,
             "dropped_events": 0,
             "incomplete": 0,
+            "send_failures": 0,
         }
         self._per_gauge = [0] * 6
 
@@ -582,6 +587,7 @@ class FtDriver:
             dropped_events=c["dropped_events"],
             status=self._status,
             link_up=self._link_up,
+            send_failures=c["send_failures"],
         )
 
     # Connection and start-up
@@ -668,20 +674,31 @@ class FtDriver:
                 self._waiters.pop(opcode, None)
         raise DeviceTimeoutError(DEVICE, codec.Opcode(opcode).name, self.config.reply_timeout_s)
 
-    def _send(self, request: codec.Request, *, quiet: bool = False) -> None:
-        """Put a request on the bus; a failing bus is a lost link."""
+    def _send(self, request: codec.Request, *, quiet: bool = False) -> bool:
+        """Put a request on the bus without waiting (on the event loop); False if it failed.
+
+        ``send(msg, timeout=0)``: slcan writes without waiting for the port (a full one is
+        a failure); a socketcand bus the driver opened has a non-blocking socket (see
+        :func:`_open_bus`). A failure is a SEND_FAILED event, never an exception: polling
+        goes on at its next deadline, a start-up request waits out its reply timeout, and a
+        link that stays dead is lost by its silence or by the notifier's bus error.
+        """
         if self._bus is None:
             raise _LinkDownError("no bus")
         msg = can.Message(
             arbitration_id=request.arbitration_id, is_extended_id=False, data=request.data
         )
         try:
-            self._bus.send(msg)
-        except (can.CanError, OSError) as error:
-            if quiet:
-                return
-            raise _LinkDownError(f"send failed: {error}") from error
+            self._bus.send(msg, timeout=0)
+        except (can.CanError, OSError) as error:  # CanOperationError is a CanError
+            if not quiet:
+                self._counts["send_failures"] += 1
+                opcode = codec.Opcode(request.arbitration_id & 0xF).name
+                failure = DeviceError(DEVICE, f"{opcode} request not sent: {error}")
+                self._event(FtEventKind.SEND_FAILED, str(failure), failure)
+            return False
         self._counts["requests"] += 1
+        return True
 
     # Supervision
 
@@ -709,10 +726,10 @@ class FtDriver:
             self._check_link()
             self._reading = self._running_loop().create_future()
             sent_s = time.monotonic()
-            self._send(codec.read_gauges(self.config.base_id))
             try:
-                sample = await asyncio.wait_for(self._reading, timeout_s)
-                self._latency.add(sample.stamp_s - sent_s)
+                if self._send(codec.read_gauges(self.config.base_id)):
+                    sample = await asyncio.wait_for(self._reading, timeout_s)
+                    self._latency.add(sample.stamp_s - sent_s)
             except TimeoutError:
                 self._timeout(f"no gauge reading within {timeout_s * 1e3:.0f} ms", timeout_s)
             finally:
@@ -957,7 +974,14 @@ def _open_bus(kwargs: dict[str, Any]) -> can.BusABC:
     if kwargs["interface"] == "socketcand":
         address = (kwargs["host"], kwargs["port"])
         socket.create_connection(address, timeout=SERVER_CHECK_TIMEOUT_S).close()
-    return can.Bus(**kwargs)
+    bus = can.Bus(**kwargs)
+    sock = getattr(bus, "_SocketCanDaemonBus__socket", None)
+    if isinstance(sock, socket.socket):
+        # python-can 4.6.1's socketcand send ignores its timeout and sendall()s on a blocking
+        # socket (waiting for TCP buffer space, on the event loop). Non-blocking, a full buffer
+        # is an error instead; its reader select()s before every recv, so it is unaffected.
+        sock.settimeout(0.0)
+    return bus
 
 
 def _release(notifier: can.Notifier | None, bus: can.BusABC | None) -> None:
