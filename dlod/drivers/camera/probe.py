@@ -98,7 +98,7 @@ async def _watch(
 def _report(t_s: float, stats: CameraStats, as_json: bool) -> None:
     """One line of the live view."""
     if as_json:
-        _print(json.dumps({"t_s": round(t_s, 3), **stats.to_dict()}))
+        _print(json.dumps({"t_s": round(t_s, 3), **stats.as_dict()}))
         return
     _print(
         f"{t_s:5.1f} s  {stats.frames:6d} frames  {stats.rate_hz:5.1f} Hz  "
@@ -131,7 +131,7 @@ def _summary(
         "seen": seen,
         "mean_rate_hz": seen / seconds if seconds > 0 else 0.0,
         "snapshot": snapshot,
-        **stats.to_dict(),
+        **stats.as_dict(),
     }
 
 

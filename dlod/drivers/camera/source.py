@@ -87,7 +87,7 @@ class CameraStats:
     last_error: str | None
     stale_events: int = 0  # times the newest frame got older than max_frame_age_s (driver)
 
-    def to_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, Any]:
         """For JSON: the interval in milliseconds, an infinite age as None."""
         data = asdict(self)
         data["interval"] = self.interval.as_ms()
