@@ -14,6 +14,7 @@ import math
 import socket
 import sys
 import time
+import typing
 from collections.abc import Sequence
 
 import pytest
@@ -534,6 +535,19 @@ async def test_stop_holds_still_until_resumed():
     assert b"<Stop>0</Stop>" in resumed
 
 
+async def test_a_generator_command_is_still_answered_on_the_wire():
+    generator: typing.Any = lambda state: (0.1 for _ in range(6))  # noqa: E731
+    async with RsiEndpoint(config(), generator) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            replies = [await robot.cycle() for _ in range(3)]  # each cycle answered
+        finally:
+            robot.close()
+    assert all(b'X="0.100000"' in reply for reply in replies)  # taken once, as six floats
+    assert endpoint.stats().command_errors == 0
+    assert endpoint.stats().internal_errors == 0
+
+
 async def test_a_slow_command_is_counted_and_reported():
     def slow(state: RobState) -> Sequence[float]:
         time.sleep(0.003)
@@ -698,3 +712,38 @@ def test_relative_stall_sends_zero_absolute_stall_repeats():
     assert relative.reply(state(3), lambda s: None)[0] == [0.0] * 6
     assert absolute.reply(state(3), lambda s: None)[0] == [0.3, 0, 0, 0, 0, 0]
     assert relative.total == pytest.approx([0.3, 0, 0, 0, 0, 0])
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        lambda s: (0.1 * i for i in range(5)),  # a generator of five
+        lambda s: (0.1, "fast", 0, 0, 0, 0),  # not a number
+        lambda s: (0.1, None, 0, 0, 0, 0),
+        lambda s: 0.5,  # not a sequence
+        lambda s: "000000",  # six characters are not six values
+        lambda s: iter(lambda: 0.1, None),  # endless
+    ],
+)
+@pytest.mark.parametrize("mode", ["relative", "absolute"])
+def test_a_malformed_command_is_an_event_and_the_reply_holds(bad, mode):
+    corrector = Corrector(config(mode=mode))
+    corrector.reply(state(), None)
+    corrector.reply(state(2), lambda s: (0.3, 0, 0, 0, 0, 0))
+    sent, events = corrector.reply(state(3), bad)
+    held = [0.0] * 6 if mode == "relative" else [0.3, 0, 0, 0, 0, 0]
+    assert list(sent) == pytest.approx(held)
+    assert [kind for kind, _ in events] == [EventKind.COMMAND_FAILED]
+    assert corrector.total == pytest.approx([0.3, 0, 0, 0, 0, 0])
+
+
+def test_a_command_of_numpy_or_integers_is_taken_as_floats():
+    np = pytest.importorskip("numpy")
+    corrector = Corrector(config())
+    corrector.reply(state(), None)
+    sent, events = corrector.reply(state(2), lambda s: np.array([0.25, 0, 0, 0, 0, 0]))
+    assert events == []
+    assert list(sent) == [0.25, 0.0, 0.0, 0.0, 0.0, 0.0]
+    assert all(type(v) is float for v in sent)
+    sent, _ = corrector.reply(state(3), lambda s: [0, 0, 0, 0, 0, 0])
+    assert all(type(v) is float for v in sent)

@@ -20,7 +20,8 @@ only after the link was lost: ``link_lost_s`` without an accepted packet.
 cycle's increment; None (stalled) sends 0, i.e. holds still. ``mode = "absolute"``: it returns
 the offset from the reference, the first full packet's setpoint (ASPos/RSol) or actual position
 (AIPos/RIst); the first reply is 0; None repeats the last value (0 would send the robot back to
-its start pose). Before a reply leaves, NaN/inf commands are refused (the last value is held),
+its start pose). Before a reply leaves, a command that raises or does not give six numbers, and
+NaN/inf commands, are refused (the reply holds: relative 0, absolute the last value),
 and the total correction, the workspace box and the per-cycle step are clamped, in that order;
 each refusal or clamp is an :class:`RsiEvent`, never a silent change.
 
@@ -41,6 +42,7 @@ import asyncio
 import contextlib
 import enum
 import ipaddress
+import itertools
 import logging
 import math
 import socket
@@ -99,7 +101,7 @@ class EventKind(enum.Enum):
     LINK_LOST = "link lost"  # the robot was silent for link_lost_s: act on it
     CLAMPED = "clamped"  # a limit changed the command before it was sent
     NOT_FINITE = "not finite"  # the command held NaN or inf; the last value was held
-    COMMAND_FAILED = "command failed"  # the command raised or returned the wrong length
+    COMMAND_FAILED = "command failed"  # the command raised or returned not six numbers
     LATE = "late"  # Delay D grew: the robot counted late answers
     FOREIGN = "foreign sender"  # a datagram from a sender that is not the robot, dropped
     MALFORMED = "malformed"  # a datagram from the robot that is not a <Rob>, dropped
@@ -140,7 +142,7 @@ class RsiStats:
     empty_frames: int  # RSI 2 first frames (IPOC only), answered with zeros
     clamps: int  # replies a limit changed
     not_finite: int  # commands refused for NaN or inf
-    command_errors: int  # commands that raised or had the wrong length
+    command_errors: int  # commands that raised or did not return six numbers
     send_errors: int  # sendto failures reported by the OS
     internal_errors: int  # datagrams whose handling raised (a bug; logged with a traceback)
     links_lost: int  # times the link was declared lost
@@ -220,30 +222,32 @@ class Corrector:
 
     def _ask(
         self, command: MotionCommand, state: RobState, events: list[tuple[EventKind, str]]
-    ) -> Sequence[float] | None:
-        """The command's value, or None when it fails (reported)."""
+    ) -> Values6 | None:
+        """The command's value as six floats, or None when it fails (reported): the reply holds."""
         try:
             values = command(state)
+            if values is None:
+                return None
+            taken = _floats(values)
         except Exception as error:  # noqa: BLE001 (a failing command holds still, reported)
-            events.append((EventKind.COMMAND_FAILED, f"command raised {error!r}"))
+            events.append((EventKind.COMMAND_FAILED, f"command failed: {error!r}"))
             return None
-        if values is None:
+        if len(taken) != 6:
+            many = "more than 6" if len(taken) > 6 else str(len(taken))
+            events.append((EventKind.COMMAND_FAILED, f"command gave {many} values, not 6"))
             return None
-        if len(values) != 6:
-            events.append((EventKind.COMMAND_FAILED, f"command gave {len(values)} values, not 6"))
+        if not all(math.isfinite(v) for v in taken):
+            events.append((EventKind.NOT_FINITE, f"command {taken} refused"))
             return None
-        if not all(math.isfinite(v) for v in values):
-            events.append((EventKind.NOT_FINITE, f"command {tuple(values)} refused"))
-            return None
-        return values
+        return taken  # six, checked above
 
-    def _target(self, wanted: Sequence[float] | None) -> list[float]:
+    def _target(self, wanted: Values6 | None) -> list[float]:
         """The total correction asked for; a stall holds (relative 0, absolute the last)."""
         if wanted is None:
             return list(self.total)
         if self._relative:
             return [t + w for t, w in zip(self.total, wanted, strict=True)]
-        return [float(w) for w in wanted]
+        return list(wanted)
 
     def _limit(self, target: list[float], events: list[tuple[EventKind, str]]) -> list[float]:
         """Total limit, workspace box, then the step from the last total; clamps reported."""
@@ -267,6 +271,16 @@ class Corrector:
             lower, upper = min(low[i] - start[i], 0.0), max(high[i] - start[i], 0.0)
             total[i] = max(lower, min(upper, total[i]))
         return total
+
+
+def _floats(values: object) -> tuple[float, ...]:
+    """Up to seven of ``values`` as floats (an endless iterable stops there).
+
+    :raises TypeError: for a string, a non-iterable or a non-number; ValueError from float().
+    """
+    if isinstance(values, str | bytes):
+        raise TypeError(f"{type(values).__name__} is not six values")
+    return tuple(float(v) for v in itertools.islice(values, 7))  # type: ignore[call-overload]
 
 
 def _clamp_message(target: Sequence[float], limited: Sequence[float], sent: Sequence[float]) -> str:
