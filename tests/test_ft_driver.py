@@ -709,3 +709,29 @@ async def test_a_send_that_fails_is_an_event_and_polling_goes_on(served, channel
         assert set(timeouts) == {0}  # never waits on the event loop
         assert stats.send_failures >= 1
         assert stats.as_dict()["send_failures"] == stats.send_failures
+
+
+async def test_a_failure_handling_a_frame_is_an_internal_error_not_a_lost_link(ft, monkeypatch):
+    await ft.next_sample()
+    real = ft._on_gauge_frame
+    failures = 3
+
+    def failing(*args: Any) -> None:
+        nonlocal failures
+        if failures:
+            failures -= 1
+            raise RuntimeError("a bug")
+        real(*args)
+
+    monkeypatch.setattr(ft, "_on_gauge_frame", failing)
+    event = await wait_event(ft, FtEventKind.INTERNAL)
+    assert isinstance(event.error, DeviceError)
+    assert "a bug" in event.message
+    for _ in range(5):  # the reader goes on (the readings that lost frames time out first)
+        await ft.next_sample(timeout_s=1.0)
+    kinds = {e.kind for e in ft.pending_events()}
+    assert FtEventKind.LINK_LOST not in kinds
+    stats = ft.stats()
+    assert stats.internal_errors == 3
+    assert stats.link_losses == 0
+    assert stats.link_up

@@ -96,6 +96,7 @@ class FtEventKind(enum.Enum):
     JUMP = "jump"  # a gauge moved more than gauge_jump_counts between two readings
     PROTOCOL = "protocol"  # a frame with the sensor's id that is no reply
     SEND_FAILED = "send_failed"  # a request not put on the bus (buffer full, link down)
+    INTERNAL = "internal"  # the driver failed handling a frame or in its supervisor (a bug)
     LINK_LOST = "link_lost"
     LINK_RESTORED = "link_restored"
 
@@ -178,6 +179,7 @@ class FtStats:
     status: Status
     link_up: bool
     send_failures: int = 0  # requests the bus did not take (SEND_FAILED events)
+    internal_errors: int = 0  # the driver's own failures (INTERNAL events)
 
     def as_dict(self) -> dict[str, object]:
         """A JSON-friendly dict (latencies in ms)."""
@@ -202,6 +204,7 @@ class FtStats:
             "status_flags": status_names(self.status),
             "link_up": self.link_up,
             "send_failures": self.send_failures,
+            "internal_errors": self.internal_errors,
         }
 
 
@@ -311,7 +314,15 @@ class _Listener(can.Listener):
         self._driver = driver
 
     def on_message_received(self, msg: can.Message) -> None:
-        self._driver._on_frame(msg, time.monotonic())
+        """Handle a frame; the driver's own failure is an INTERNAL event, not a bus error.
+
+        Raised out of here, the notifier would take it for the bus failing (on slcan: the
+        reader removed, the link reported lost) although the bus is fine.
+        """
+        try:
+            self._driver._on_frame(msg, time.monotonic())
+        except Exception as error:  # noqa: BLE001 - counted and reported; reading goes on
+            self._driver._internal_error("handling a frame", error)
 
     def on_error(self, exc: Exception) -> None:
         self._driver._on_bus_error(exc)
@@ -386,6 +397,7 @@ class FtDriver:
             "dropped_events": 0,
             "incomplete": 0,
             "send_failures": 0,
+            "internal_errors": 0,
         }
         self._per_gauge = [0] * 6
 
@@ -588,6 +600,7 @@ class FtDriver:
             status=self._status,
             link_up=self._link_up,
             send_failures=c["send_failures"],
+            internal_errors=c["internal_errors"],
         )
 
     # Connection and start-up
@@ -953,6 +966,13 @@ class FtDriver:
                 callback(sample)
             except Exception:  # noqa: BLE001 - a consumer's bug must not stop the driver
                 _log.exception("ft: a sample callback failed")
+
+    def _internal_error(self, doing: str, error: Exception) -> None:
+        """Count and report the driver's own failure (with its traceback in the log)."""
+        self._counts["internal_errors"] += 1
+        _log.debug("ft: internal error %s", doing, exc_info=error)
+        failure = DeviceError(DEVICE, f"internal error {doing}: {error!r}")
+        self._event(FtEventKind.INTERNAL, str(failure), failure)
 
     def _on_bus_error(self, error: Exception) -> None:
         """The notifier's reader met an error: the link is gone (seen by the next check)."""
