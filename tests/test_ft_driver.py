@@ -735,3 +735,27 @@ async def test_a_failure_handling_a_frame_is_an_internal_error_not_a_lost_link(f
     assert stats.internal_errors == 3
     assert stats.link_losses == 0
     assert stats.link_up
+
+
+async def test_a_failing_supervisor_reports_marks_the_link_down_and_polls_again(ft, monkeypatch):
+    await ft.next_sample()
+    real = ft._check_link
+    failures = 1
+
+    def failing() -> None:
+        nonlocal failures
+        if failures:
+            failures -= 1
+            raise RuntimeError("a bug in the poller")
+        real()
+
+    monkeypatch.setattr(ft, "_check_link", failing)
+    event = await wait_event(ft, FtEventKind.INTERNAL)
+    assert "a bug in the poller" in event.message
+    lost = await wait_event(ft, FtEventKind.LINK_LOST)
+    assert "internal error" in lost.message
+    await wait_event(ft, FtEventKind.LINK_RESTORED)  # polling again after the interval
+    assert ft.fresh().usable
+    stats = ft.stats()
+    assert stats.internal_errors == 1
+    assert stats.link_up

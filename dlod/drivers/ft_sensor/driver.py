@@ -719,16 +719,21 @@ class FtDriver:
         """Poll or stream; on a lost link reopen the bus (if the driver's own) and start again."""
         while not self._closed:
             try:
-                if self.config.mode == "stream":
-                    await self._stream()
-                else:
-                    await self._poll()
-            except _LinkDownError as down:
-                self._lose_link(down.reason)
-                if self._given_bus is None:
-                    await self._reconnect()
-                else:
-                    await asyncio.sleep(self.config.reconnect_interval_ms / 1000.0)
+                try:
+                    if self.config.mode == "stream":
+                        await self._stream()
+                    else:
+                        await self._poll()
+                except _LinkDownError as down:
+                    self._lose_link(down.reason)
+                    if self._given_bus is None:
+                        await self._reconnect()
+                    else:
+                        await asyncio.sleep(self.config.reconnect_interval_ms / 1000.0)
+            except Exception as error:  # noqa: BLE001 - a bug must not end the polling silently
+                self._internal_error("in the poll/stream supervisor", error)
+                self._lose_link(f"internal error: {error!r}")
+                await asyncio.sleep(self.config.reconnect_interval_ms / 1000.0)
 
     async def _poll(self) -> None:
         """One gauge request in flight at a time, on absolute deadlines at poll_rate_hz."""
@@ -970,7 +975,7 @@ class FtDriver:
     def _internal_error(self, doing: str, error: Exception) -> None:
         """Count and report the driver's own failure (with its traceback in the log)."""
         self._counts["internal_errors"] += 1
-        _log.debug("ft: internal error %s", doing, exc_info=error)
+        _log.error("ft: internal error %s", doing, exc_info=error)
         failure = DeviceError(DEVICE, f"internal error {doing}: {error!r}")
         self._event(FtEventKind.INTERNAL, str(failure), failure)
 
