@@ -498,6 +498,42 @@ async def test_duplicates_garbage_and_oversize_datagrams_are_not_answered():
     assert recorder.kinds().count(EventKind.MALFORMED) == 2
 
 
+async def test_garbage_from_the_robot_does_not_keep_the_link_up():
+    async with RsiEndpoint(config(link_lost_s=0.2)) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            await robot.cycle()
+            await robot.cycle()
+            for _ in range(50):  # 0.5 s of datagrams that are not a <Rob>
+                robot.send(b"<Rob><IPOC>9</IPOC>")
+                await asyncio.sleep(0.01)
+            lost = endpoint.stats()
+            robot.ipoc = 0  # the new run may start from any IPOC
+            await robot.cycle()
+        finally:
+            robot.close()
+    assert (lost.links_lost, lost.link_up, lost.packets, lost.malformed) == (1, False, 2, 50)
+    assert endpoint.stats().answered == 3
+
+
+async def test_stale_copies_from_the_robot_do_not_keep_the_link_up():
+    async with RsiEndpoint(config(link_lost_s=0.2)) as endpoint:
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            await robot.cycle()
+            await robot.cycle()
+            for _ in range(50):  # 0.5 s of copies of the first cycle
+                robot.send(robot.rob(0))
+                await asyncio.sleep(0.01)
+            stats = endpoint.stats()
+        finally:
+            robot.close()
+    assert stats.links_lost >= 1  # after a loss, the next copy starts a run (and is answered)
+    assert stats.answered == 2 + stats.links_lost - (not stats.link_up)
+    assert stats.packets == 52
+    assert stats.stale == 52 - stats.answered
+
+
 async def test_a_bug_in_the_packet_path_is_counted_and_the_next_packet_answered(caplog):
     async with RsiEndpoint(config()) as endpoint:
         robot = SimulatorRobot(endpoint.local_address)

@@ -30,7 +30,8 @@ onto the first sender (address and port) until the link is declared lost. Other 
 dropped and counted.
 
 **Supervision.** Inter-arrival times, receive-to-send latency, growth of ``Delay D`` (late
-answers the robot counted), link lost after ``link_lost_s`` of silence, an explicit
+answers the robot counted), link lost after ``link_lost_s`` of silence (only a well-formed, new
+``<Rob>`` from the robot breaks a silence: garbage and stale copies do not), an explicit
 :meth:`RsiEndpoint.stop` (``Stop`` = 1 when a stop tag is configured). Events go to
 ``on_event``, to :attr:`RsiEndpoint.events` and to the log (at most one line per kind and
 second); counters and percentiles come from :meth:`RsiEndpoint.stats`.
@@ -126,7 +127,7 @@ class RsiEvent:
 class RsiStats:
     """Live statistics of the endpoint; times in seconds."""
 
-    packets: int  # datagrams accepted from the robot
+    packets: int  # well-formed <Rob> from the robot (stale ones included; malformed not)
     answered: int  # replies sent
     rate_hz: float  # replies in the last second
     interarrival: Percentiles  # between answered packets
@@ -147,7 +148,7 @@ class RsiStats:
     internal_errors: int  # datagrams whose handling raised (a bug; logged with a traceback)
     links_lost: int  # times the link was declared lost
     link_up: bool
-    age_s: float  # of the newest robot packet; inf before the first
+    age_s: float  # of the newest accepted robot packet (not stale); inf before the first
 
     def as_dict(self) -> dict[str, object]:
         """The statistics as plain values (milliseconds for times), for JSON."""
@@ -546,14 +547,13 @@ class RsiEndpoint:
         """The datagram's state if it is the robot's, new and well formed; else counted."""
         if not self._from_robot(source):
             return None
-        self._packets += 1
-        self._last_rx_s = time.monotonic()
         try:
             state = parse_rob(data)
         except ProtocolError as error:
-            self._malformed += 1
+            self._malformed += 1  # not a packet: neither counted as one nor keeping the link up
             self._emit(EventKind.MALFORMED, str(error), None)
             return None
+        self._packets += 1
         last = self._last_ipoc
         if last is not None and state.ipoc_number <= last:
             # a duplicate or a reordered copy, however late: its cycle is gone. Never a restart
@@ -561,6 +561,7 @@ class RsiEndpoint:
             # link was lost, i.e. link_lost_s without an accepted packet.
             self._stale += 1
             return None
+        self._last_rx_s = time.monotonic()  # only accepted packets keep the link up
         return state
 
     def _from_robot(self, source: tuple[str, int]) -> bool:
