@@ -714,7 +714,7 @@ async def test_a_send_that_fails_is_an_event_and_polling_goes_on(served, channel
 async def test_a_failure_handling_a_frame_is_an_internal_error_not_a_lost_link(ft, monkeypatch):
     await ft.next_sample()
     real = ft._on_gauge_frame
-    failures = 3
+    failures = 2  # one reading: a timeout, the wait for a late reply, then readings again
 
     def failing(*args: Any) -> None:
         nonlocal failures
@@ -732,7 +732,7 @@ async def test_a_failure_handling_a_frame_is_an_internal_error_not_a_lost_link(f
     kinds = {e.kind for e in ft.pending_events()}
     assert FtEventKind.LINK_LOST not in kinds
     stats = ft.stats()
-    assert stats.internal_errors == 3
+    assert stats.internal_errors == 2
     assert stats.link_losses == 0
     assert stats.link_up
 
@@ -759,3 +759,20 @@ async def test_a_failing_supervisor_reports_marks_the_link_down_and_polls_again(
     stats = ft.stats()
     assert stats.internal_errors == 1
     assert stats.link_up
+
+
+async def test_a_late_reply_is_counted_and_not_taken_for_the_next_request(ft, sensor):
+    await ft.next_sample()
+    sensor.faults.reply_delay_s = 0.15  # reply timeout 100 ms
+    late = await wait_event(ft, FtEventKind.LATE_REPLY)
+    assert isinstance(late.error, DeviceTimeoutError)
+    assert "ms after a request that timed out: dropped" in late.message
+    before = ft.stats()
+    await wait_event(ft, FtEventKind.LATE_REPLY)
+    after = ft.stats()
+    assert after.samples == before.samples  # each reply is late: none is the next one's
+    assert after.late_replies >= 2
+    assert after.timeouts > before.timeouts
+    sensor.faults.reply_delay_s = 0.0
+    await ft.next_sample(timeout_s=3.0)
+    assert ft.stats().latency.max_s < 0.1

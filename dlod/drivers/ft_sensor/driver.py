@@ -13,7 +13,9 @@ every frame is handled on the event loop and stamped there with ``time.monotonic
 
 Start-up (ATI manual 10.1): set the calibration slot and check the echo, read the six matrix
 rows, CpF/CpT, unit codes, serial number and firmware; then poll at ``poll_rate_hz`` (one
-request in flight, reply timeout ``reply_timeout_ms``) or stream (not ATI, opcode 0xA).
+request in flight, reply timeout ``reply_timeout_ms``; after a timeout the next request waits
+one more timeout for the late reply, which is counted and dropped, since the board's replies
+carry no tag) or stream (not ATI, opcode 0xA).
 
 What goes wrong is an :class:`FtEvent` in :meth:`FtDriver.next_event`, never an exception in a
 task: reply timeouts (:class:`~dlod.errors.DeviceTimeoutError`), a reading that lost a frame,
@@ -97,6 +99,7 @@ class FtEventKind(enum.Enum):
     PROTOCOL = "protocol"  # a frame with the sensor's id that is no reply
     SEND_FAILED = "send_failed"  # a request not put on the bus (buffer full, link down)
     INTERNAL = "internal"  # the driver failed handling a frame or in its supervisor (a bug)
+    LATE_REPLY = "late_reply"  # a gauge reading after its request timed out (dropped)
     LINK_LOST = "link_lost"
     LINK_RESTORED = "link_restored"
 
@@ -180,6 +183,7 @@ class FtStats:
     link_up: bool
     send_failures: int = 0  # requests the bus did not take (SEND_FAILED events)
     internal_errors: int = 0  # the driver's own failures (INTERNAL events)
+    late_replies: int = 0  # poll mode: readings after their request timed out (dropped)
 
     def as_dict(self) -> dict[str, object]:
         """A JSON-friendly dict (latencies in ms)."""
@@ -205,6 +209,7 @@ class FtStats:
             "link_up": self.link_up,
             "send_failures": self.send_failures,
             "internal_errors": self.internal_errors,
+            "late_replies": self.late_replies,
         }
 
 
@@ -363,7 +368,9 @@ class FtDriver:
         self._calibration: Calibration | None = None
         self._assembler = GaugeAssembler()
         self._waiters: dict[int, _Waiter] = {}
-        self._reading: asyncio.Future[FtSample] | None = None
+        self._reading: asyncio.Future[FtSample] | None = None  # poll: the request in flight
+        self._late = asyncio.Event()  # poll: a late reply came (ends the wait for one)
+        self._timed_out_s = 0.0  # poll: when the last request was sent that timed out
         self._sample_waiters: list[asyncio.Future[FtSample]] = []
         self._collectors: list[list[FtSample]] = []
         self._callbacks: list[Callable[[FtSample], None]] = []
@@ -398,6 +405,7 @@ class FtDriver:
             "incomplete": 0,
             "send_failures": 0,
             "internal_errors": 0,
+            "late_replies": 0,
         }
         self._per_gauge = [0] * 6
 
@@ -601,6 +609,7 @@ class FtDriver:
             link_up=self._link_up,
             send_failures=c["send_failures"],
             internal_errors=c["internal_errors"],
+            late_replies=c["late_replies"],
         )
 
     # Connection and start-up
@@ -743,13 +752,20 @@ class FtDriver:
         while not self._closed:
             self._check_link()
             self._reading = self._running_loop().create_future()
+            self._late.clear()
             sent_s = time.monotonic()
             try:
                 if self._send(codec.read_gauges(self.config.base_id)):
                     sample = await asyncio.wait_for(self._reading, timeout_s)
                     self._latency.add(sample.stamp_s - sent_s)
             except TimeoutError:
+                self._reading = None  # a reading from now on is late, not the next one's
+                self._timed_out_s = sent_s
                 self._timeout(f"no gauge reading within {timeout_s * 1e3:.0f} ms", timeout_s)
+                # The reply may still come: wait one more timeout for it before the next
+                # request, so that it is not taken for the next one's (the board has no tags).
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._late.wait(), timeout_s)
             finally:
                 self._reading = None
             deadline += period_s
@@ -870,6 +886,17 @@ class FtDriver:
         if reading is not None and self._calibration is not None:
             self._on_reading(reading, self._calibration, stamp_s, bus_timestamp_s)
 
+    def _late_reply(self, stamp_s: float) -> None:
+        """Count, report and drop a reading that came when no request was in flight."""
+        self._counts["late_replies"] += 1
+        self._late.set()
+        error = DeviceTimeoutError(DEVICE, "gauge reading", self.config.reply_timeout_s)
+        message = "gauge reading with no request in flight: dropped"
+        if self._timed_out_s:
+            after_ms = (stamp_s - self._timed_out_s) * 1e3
+            message = f"gauge reading {after_ms:.0f} ms after a request that timed out: dropped"
+        self._event(FtEventKind.LATE_REPLY, message, error)
+
     def _incomplete(self) -> None:
         """Count and report a reading that lost one of its two frames."""
         self._counts["incomplete"] += 1
@@ -883,7 +910,10 @@ class FtDriver:
         stamp_s: float,
         bus_timestamp_s: float,
     ) -> None:
-        """Convert, tare, filter and hand out one reading."""
+        """Convert, tare, filter and hand out one reading (poll mode: one that was asked for)."""
+        if self.config.mode == "poll" and (self._reading is None or self._reading.done()):
+            self._late_reply(stamp_s)
+            return
         raw = calibration.wrench(reading.gauges)
         tared = raw - self._bias - self._gravity
         filtered = self._filter.step(tared, stamp_s)
