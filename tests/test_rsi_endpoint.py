@@ -783,3 +783,47 @@ def test_a_command_of_numpy_or_integers_is_taken_as_floats():
     assert all(type(v) is float for v in sent)
     sent, _ = corrector.reply(state(3), lambda s: [0, 0, 0, 0, 0, 0])
     assert all(type(v) is float for v in sent)
+
+
+BOX = {"workspace_min_mm": (-100.0, -100.0, -100.0), "workspace_max_mm": (10.0, 10.0, 10.0)}
+
+
+def near(x: float) -> dict[str, object]:
+    return {"rist_mm_deg": (x, 2.0, 3.0, 0.0, 0.0, 0.0)}
+
+
+def test_the_box_also_holds_at_rist_plus_this_cycles_step():
+    # start TCP (RSol) X = 4: the correction alone would allow 6 mm more, but the program
+    # (not holding still) has moved the robot to X = 9.8
+    corrector = Corrector(config(**BOX))
+    corrector.reply(state(), None)
+    sent, events = corrector.reply(state(2, **near(9.8)), lambda s: (0.5, 0.5, 0, 0, 0, 0))
+    assert list(sent) == pytest.approx([0.2, 0.5, 0, 0, 0, 0])
+    assert [kind for kind, _ in events] == [EventKind.CLAMPED]
+    assert (
+        "component 0: 0.5 -> 0.2 by workspace limit at the actual position (RIst)" in (events[0][1])
+    )
+    assert "component 1" not in events[0][1]
+    outside = state(3, **near(10.5))  # beyond the wall: no step outward, back is allowed
+    assert corrector.reply(outside, lambda s: (0.5, 0, 0, 0, 0, 0))[0][0] == 0.0
+    assert corrector.reply(outside, lambda s: (-0.3, 0, 0, 0, 0, 0))[0][0] == pytest.approx(-0.3)
+
+
+def test_the_box_at_rist_in_absolute_mode_limits_the_step_not_the_offset():
+    corrector = Corrector(config(mode="absolute", **BOX))
+    corrector.reply(state(), None)
+    corrector.reply(state(2, **near(5.0)), lambda s: (0.5, 0, 0, 0, 0, 0))
+    sent, events = corrector.reply(state(3, **near(9.9)), lambda s: (1.0, 0, 0, 0, 0, 0))
+    assert sent[0] == pytest.approx(0.6)  # 0.5 sent, then a step of 0.1 to the wall at RIst
+    assert [kind for kind, _ in events] == [EventKind.CLAMPED]
+
+
+def test_without_rist_or_for_axis_corrections_the_box_is_the_start_pose_check_only():
+    no_rist = Corrector(config(**BOX))
+    no_rist.reply(state(rist_mm_deg=None), None)
+    sent, events = no_rist.reply(state(2, rist_mm_deg=None), lambda s: (0.5, 0, 0, 0, 0, 0))
+    assert (sent[0], events) == (0.5, [])
+    axes = Corrector(config(correction="axes", **BOX))
+    axes.reply(state(), None)
+    sent, events = axes.reply(state(2, **near(9.99)), lambda s: (0.05, 0, 0, 0, 0, 0))
+    assert (sent[0], events) == (0.05, [])

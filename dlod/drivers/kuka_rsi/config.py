@@ -57,8 +57,14 @@ class RsiConfig(BaseModel):
     max_step_deg: float = Field(0.05, gt=0, le=5, description="per cycle, each of A B C or axis")
     max_total_mm: float = Field(100.0, gt=0, le=5000, description="from the start pose, each")
     max_total_deg: float = Field(5.0, gt=0, le=360, description="from the start pose, each")
-    workspace_min_mm: Triple | None = Field(None, description="TCP box in base frame, X Y Z")
-    workspace_max_mm: Triple | None = None
+    workspace_min_mm: Triple | None = Field(
+        None,
+        description="TCP box in base frame, X Y Z (Cartesian correction only). Checked against "
+        "the start TCP + the correction sent, which assumes the KRL program holds still while "
+        "RSI corrects (RSI_MOVECORR); if the <Rob> carries RIst, RIst + this cycle's step is "
+        "checked too. A step toward the box is always allowed",
+    )
+    workspace_max_mm: Triple | None = Field(None, description="the box's other corner, X Y Z")
     link_lost_s: float = Field(0.5, gt=0, le=60, description="silence that declares the link lost")
     reply_warn_ms: float = Field(2.0, gt=0, description="replies slower than this are counted")
     send_stop_on_close: bool = Field(True, description="answer Stop=1 while closing")

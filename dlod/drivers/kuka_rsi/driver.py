@@ -25,6 +25,12 @@ NaN/inf commands, are refused (the reply holds: relative 0, absolute the last va
 and the total correction, the workspace box and the per-cycle step are clamped, in that order;
 each refusal or clamp is an :class:`RsiEvent`, never a silent change.
 
+**Workspace box** (Cartesian only). It is checked against the start TCP (the first full
+packet's) plus the correction sent: that assumes the robot moves by the correction only, i.e.
+the KRL program holds still while RSI corrects (RSI_MOVECORR, or a WAIT). If the ``<Rob>``
+carries RIst, RIst plus this cycle's step is kept inside the box as well, so a program motion
+toward a wall is not pushed further; it cannot stop the program's own motion.
+
 **Security.** Only datagrams from ``robot_host`` are answered; without one, the endpoint locks
 onto the first sender (address and port) until the link is declared lost. Other senders are
 dropped and counted.
@@ -55,7 +61,7 @@ from types import TracebackType
 from typing import Any
 
 from dlod.drivers.kuka_rsi.codec import DEVICE, RobState, SenFormat, Values6, parse_rob
-from dlod.drivers.kuka_rsi.config import RsiConfig
+from dlod.drivers.kuka_rsi.config import RsiConfig, Triple
 from dlod.drivers.stats import LatencyStats, Percentiles, RateMeter, age_s
 from dlod.errors import DeviceError, DeviceTimeoutError, LinkLostError, ProtocolError
 
@@ -199,7 +205,7 @@ class Corrector:
                 return self._zero, events  # absolute: the first reply is 0
         wanted = None if self.stopped or command is None else self._ask(command, state, events)
         target = self._target(wanted)
-        total = self._limit(target, events)
+        total = self._limit(target, state, events)
         if self._relative:
             sent = [t - s for t, s in zip(total, self.total, strict=True)]
         else:
@@ -250,28 +256,59 @@ class Corrector:
             return [t + w for t, w in zip(self.total, wanted, strict=True)]
         return list(wanted)
 
-    def _limit(self, target: list[float], events: list[tuple[EventKind, str]]) -> list[float]:
-        """Total limit, workspace box, then the step from the last total; clamps reported."""
+    def _limit(
+        self, target: list[float], state: RobState, events: list[tuple[EventKind, str]]
+    ) -> list[float]:
+        """Total limit, workspace box, the step from the last total, then the box at RIst."""
         limited = [max(-m, min(m, t)) for t, m in zip(target, self._max_total, strict=True)]
         limited = self._box(limited)
         stepped = [
             last + max(-m, min(m, t - last))
             for t, last, m in zip(limited, self.total, self._max_step, strict=True)
         ]
-        if any(abs(a - b) > CLAMP_TOLERANCE for a, b in zip(stepped, target, strict=True)):
-            events.append((EventKind.CLAMPED, _clamp_message(target, limited, stepped)))
-        return stepped
+        actual = self._box_at_actual(stepped, state)
+        if any(abs(a - b) > CLAMP_TOLERANCE for a, b in zip(actual, target, strict=True)):
+            events.append((EventKind.CLAMPED, _clamp_message(target, limited, stepped, actual)))
+        return actual
+
+    def _box_limits(self) -> tuple[Triple, Triple] | None:
+        """The workspace box's corners, if one is set and the correction is Cartesian."""
+        config = self._config
+        low, high = config.workspace_min_mm, config.workspace_max_mm
+        if low is None or high is None or config.correction != "cartesian":
+            return None
+        return low, high
 
     def _box(self, total: list[float]) -> list[float]:
-        """Keep the TCP inside the workspace box (Cartesian only); holding still is allowed."""
-        config, start = self._config, self.start_tcp_mm
-        low, high = config.workspace_min_mm, config.workspace_max_mm
-        if low is None or high is None or start is None or config.correction != "cartesian":
+        """Keep start TCP + total inside the workspace box; holding still is allowed.
+
+        This assumes the TCP moves by the correction only (the KRL program holds still while
+        RSI corrects, e.g. RSI_MOVECORR); :meth:`_box_at_actual` covers what RIst shows.
+        """
+        box, start = self._box_limits(), self.start_tcp_mm
+        if box is None or start is None:
             return total
+        low, high = box
         for i in range(3):
             lower, upper = min(low[i] - start[i], 0.0), max(high[i] - start[i], 0.0)
             total[i] = max(lower, min(upper, total[i]))
         return total
+
+    def _box_at_actual(self, total: list[float], state: RobState) -> list[float]:
+        """If the <Rob> carries RIst, keep RIst + this cycle's step inside the box too.
+
+        A step toward the box (or none) is always allowed, so a TCP outside can come back.
+        """
+        box, actual = self._box_limits(), state.rist_mm_deg
+        if box is None or actual is None:
+            return total
+        low, high = box
+        kept = list(total)
+        for i in range(3):
+            step = total[i] - self.total[i]
+            lower, upper = min(low[i] - actual[i], 0.0), max(high[i] - actual[i], 0.0)
+            kept[i] = self.total[i] + max(lower, min(upper, step))
+        return kept
 
 
 def _floats(values: object) -> tuple[float, ...]:
@@ -284,15 +321,22 @@ def _floats(values: object) -> tuple[float, ...]:
     return tuple(float(v) for v in itertools.islice(values, 7))  # type: ignore[call-overload]
 
 
-def _clamp_message(target: Sequence[float], limited: Sequence[float], sent: Sequence[float]) -> str:
+def _clamp_message(
+    target: Sequence[float],
+    limited: Sequence[float],
+    stepped: Sequence[float],
+    sent: Sequence[float],
+) -> str:
     """Which limits changed which component (its total from the start pose)."""
     parts = []
-    for i, (t, lim, s) in enumerate(zip(target, limited, sent, strict=True)):
+    for i, (t, lim, step, s) in enumerate(zip(target, limited, stepped, sent, strict=True)):
         limits = []
         if abs(t - lim) > CLAMP_TOLERANCE:
             limits.append(f"total/workspace limit {lim:.6g}")
-        if abs(lim - s) > CLAMP_TOLERANCE:
+        if abs(lim - step) > CLAMP_TOLERANCE:
             limits.append("step limit")
+        if abs(step - s) > CLAMP_TOLERANCE:
+            limits.append("workspace limit at the actual position (RIst)")
         if limits:
             parts.append(f"component {i}: {t:.6g} -> {s:.6g} by {' and '.join(limits)}")
     return "; ".join(parts)
