@@ -9,6 +9,7 @@ dropout diagnostics) has a test.
 from __future__ import annotations
 
 import asyncio
+import logging
 import math
 import subprocess
 import sys
@@ -776,3 +777,32 @@ async def test_a_late_reply_is_counted_and_not_taken_for_the_next_request(ft, se
     sensor.faults.reply_delay_s = 0.0
     await ft.next_sample(timeout_s=3.0)
     assert ft.stats().latency.max_s < 0.1
+
+
+async def test_event_logging_is_rate_limited_per_kind_and_no_event_is_lost(
+    ft, channel, monkeypatch, caplog
+):
+    monkeypatch.setattr(ft_driver, "LOG_INTERVAL_S", 0.3)
+    caplog.set_level(logging.INFO, logger=ft_driver.__name__)
+    bad = can.Message(arbitration_id=0x207, is_extended_id=False, data=b"\x00" * 5)
+    with can.Bus(interface="virtual", channel=channel) as other:
+        for _ in range(50):
+            other.send(bad)
+        for _ in range(100):
+            if ft.stats().protocol_errors == 50:
+                break
+            await asyncio.sleep(0.01)
+        lines = [r.getMessage() for r in caplog.records if "ft protocol" in r.getMessage()]
+        assert len(lines) == 1  # one line for a burst of 50
+        await asyncio.sleep(0.35)
+        other.send(bad)
+        for _ in range(100):
+            if ft.stats().protocol_errors == 51:
+                break
+            await asyncio.sleep(0.01)
+    lines = [r.getMessage() for r in caplog.records if "ft protocol" in r.getMessage()]
+    assert len(lines) == 2
+    assert lines[1].endswith("(49 more not logged)")
+    assert ft.stats().protocol_errors == 51  # every event counted
+    kinds = [e.kind for e in ft.pending_events()]
+    assert kinds.count(FtEventKind.PROTOCOL) == 51  # and queued

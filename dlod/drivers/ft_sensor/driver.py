@@ -86,6 +86,9 @@ SERVER_CHECK_TIMEOUT_S = 1.0
 """Longest wait for a socketcand server to accept a connection before the bus is opened."""
 NOTIFIER_TIMEOUT_S = 0.05
 """How often a notifier thread looks at its stop flag."""
+LOG_INTERVAL_S = 1.0
+"""At most one log line per event kind in this interval; the next says how many it left out
+(the events themselves are all queued and counted)."""
 
 
 class FtEventKind(enum.Enum):
@@ -375,6 +378,8 @@ class FtDriver:
         self._collectors: list[list[FtSample]] = []
         self._callbacks: list[Callable[[FtSample], None]] = []
         self._events: asyncio.Queue[FtEvent] = asyncio.Queue(EVENT_QUEUE_SIZE)
+        self._logged_s: dict[FtEventKind, float] = {}  # when an event of the kind was logged
+        self._not_logged: dict[FtEventKind, int] = {}  # events of the kind left out since
         self._bias = np.zeros(6)
         self._gravity_s = np.asarray(
             config.gravity.gravity_s_m_s2 if config.gravity else (0.0, 0.0, -9.81),
@@ -461,6 +466,7 @@ class FtDriver:
                 future.exception()  # retrieved: nobody may be waiting
         self._sample_waiters.clear()
         self._waiters.clear()
+        self._log_left_out()
 
     # Samples
 
@@ -835,13 +841,28 @@ class FtDriver:
         message: str,
         error: DeviceError | None = None,
         status: Status = NO_STATUS,
+        exc_info: BaseException | None = None,
     ) -> None:
-        """Queue an event; the oldest goes when nobody reads them."""
+        """Queue an event (the oldest goes when nobody reads them); log it, rate-limited."""
+        now_s = time.monotonic()
         if self._events.full():
             self._events.get_nowait()
             self._counts["dropped_events"] += 1
-        self._events.put_nowait(FtEvent(kind, time.monotonic(), message, error, status))
-        _log.log(logging.WARNING if error else logging.INFO, "ft %s: %s", kind.value, message)
+        self._events.put_nowait(FtEvent(kind, now_s, message, error, status))
+        if now_s - self._logged_s.get(kind, -math.inf) < LOG_INTERVAL_S:
+            self._not_logged[kind] = self._not_logged.get(kind, 0) + 1
+            return
+        self._logged_s[kind] = now_s
+        left_out = self._not_logged.pop(kind, 0)
+        more = f" ({left_out} more not logged)" if left_out else ""
+        level = logging.WARNING if error else logging.INFO
+        _log.log(level, "ft %s: %s%s", kind.value, message, more, exc_info=exc_info)
+
+    def _log_left_out(self) -> None:
+        """Log how many events of each kind the rate limit left out since their last line."""
+        for kind, left_out in self._not_logged.items():
+            _log.info("ft %s: %d more not logged", kind.value, left_out)
+        self._not_logged.clear()
 
     # Frames in (on the event loop)
 
@@ -1005,9 +1026,8 @@ class FtDriver:
     def _internal_error(self, doing: str, error: Exception) -> None:
         """Count and report the driver's own failure (with its traceback in the log)."""
         self._counts["internal_errors"] += 1
-        _log.error("ft: internal error %s", doing, exc_info=error)
         failure = DeviceError(DEVICE, f"internal error {doing}: {error!r}")
-        self._event(FtEventKind.INTERNAL, str(failure), failure)
+        self._event(FtEventKind.INTERNAL, str(failure), failure, exc_info=error)
 
     def _on_bus_error(self, error: Exception) -> None:
         """The notifier's reader met an error: the link is gone (seen by the next check)."""
