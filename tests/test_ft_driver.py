@@ -806,3 +806,11 @@ async def test_event_logging_is_rate_limited_per_kind_and_no_event_is_lost(
     assert ft.stats().protocol_errors == 51  # every event counted
     kinds = [e.kind for e in ft.pending_events()]
     assert kinds.count(FtEventKind.PROTOCOL) == 51  # and queued
+
+
+async def test_next_sample_with_a_zero_timeout_does_not_wait(ft):
+    await ft.next_sample()
+    started = time.monotonic()
+    with pytest.raises(DeviceTimeoutError, match="within 0 ms"):
+        await ft.next_sample(timeout_s=0)
+    assert time.monotonic() - started < 0.05  # not the default 100 ms + a period

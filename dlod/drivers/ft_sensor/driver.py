@@ -494,7 +494,9 @@ class FtDriver:
         :raises ~dlod.errors.DeviceTimeoutError: none within ``timeout_s`` (default: the reply
             timeout plus one sample period).
         """
-        limit_s = timeout_s or self.config.reply_timeout_s + self.config.sample_period_s
+        limit_s = timeout_s
+        if limit_s is None:
+            limit_s = self.config.reply_timeout_s + self.config.sample_period_s
         future: asyncio.Future[FtSample] = self._running_loop().create_future()
         self._sample_waiters.append(future)
         try:
