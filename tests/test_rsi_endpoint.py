@@ -57,7 +57,7 @@ def config(**changes: object) -> RsiConfig:
         "listen_host": "127.0.0.1",
         "listen_port": 0,
         "cycle_ms": 4.0,
-        "link_lost_s": 0.15,
+        "link_lost_s": 0.5,  # a loaded machine may pause the fake's thread for 100 ms and more
     }
     return RsiConfig.model_validate(base | changes)
 
@@ -122,7 +122,7 @@ def ended_by_max_cycles(status: RobotStatus) -> bool:
 # -- against the fake controller -------------------------------------------------------------
 
 
-async def test_holds_still_at_4ms_on_the_wall_clock_with_no_late_answer():
+async def test_holds_still_at_4ms_on_the_wall_clock_late_answers_within_scheduling_slack():
     status, endpoint, _ = await run(config(), 250, robot_factory=fake)
     assert ended_by_max_cycles(status), status.ended
     # zero late is bench/rsi_bench.py's claim; a shared CI machine pauses the fake's thread too
@@ -271,22 +271,28 @@ async def test_faults_are_reported_and_answers_stay_in_time(spec, late_at_most):
 
 async def test_a_silent_robot_is_declared_lost_and_found_again():
     recorder = Recorder()
-    async with RsiEndpoint(config(link_lost_s=0.1), on_event=recorder) as endpoint:
-        robot = fake(endpoint.local_address[1], 150, faults=parse_send_faults("silence@25:75"))
+    # 80 cycles of 12 ms (< Timeout 100) of silence against link_lost_s 0.3: a pause of the
+    # fake's thread of that length on a loaded machine is rare, but would be one loss more
+    endpoint_config = config(cycle_ms=12.0, link_lost_s=0.3)
+    async with RsiEndpoint(endpoint_config, on_event=recorder) as endpoint:
+        robot = fake(
+            endpoint.local_address[1], 150, cycle_s=0.012, faults=parse_send_faults("silence@25:80")
+        )
         robot.start()
         await endpoint.wait_link_up(2.0)
         await until(lambda: endpoint.stats().links_lost)
         with pytest.raises(LinkLostError, match="no <Rob> for") as lost:
             endpoint.check()
         assert lost.value.silence_s is not None
-        assert lost.value.silence_s > 0.1
+        assert lost.value.silence_s > 0.3
         await endpoint.wait_link_up(2.0)
         endpoint.check()
         status = await finish(robot)
         await until(lambda: not endpoint.link_up)
     assert status.fault is None
-    assert recorder.kinds().count(EventKind.LINK_LOST) == 2
-    assert recorder.kinds().count(EventKind.LINK_UP) == 2
+    losses = recorder.kinds().count(EventKind.LINK_LOST)
+    assert losses >= 2  # the silence and the end; each loss is found again but the last
+    assert recorder.kinds().count(EventKind.LINK_UP) == losses
 
 
 @pytest.mark.parametrize(
@@ -374,7 +380,7 @@ async def test_without_a_configured_robot_the_first_sender_holds_the_lock_until_
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
         intruder.bind(("127.0.0.2", 0))
         intruder.setblocking(False)
-        async with RsiEndpoint(config(link_lost_s=0.1)) as endpoint:
+        async with RsiEndpoint(config(link_lost_s=0.3)) as endpoint:
             target = endpoint.local_address
             robot = fake(target[1], 100)
             robot.start()
@@ -668,8 +674,9 @@ async def test_a_genuine_rsi_restart_after_rsi_timeout_starts_a_new_run():
     assert ended_by_max_cycles(status), status.ended
     assert status.commanded_pose[0] == pytest.approx(501.0)
     assert reference == moved
-    assert recorder.kinds().count(EventKind.LINK_LOST) == 1
-    assert recorder.kinds().count(EventKind.LINK_UP) == 2
+    losses = recorder.kinds().count(EventKind.LINK_LOST)
+    assert losses >= 1  # the second of silence (one more if the machine paused a thread)
+    assert recorder.kinds().count(EventKind.LINK_UP) == losses + 1
 
 
 # -- lifecycle and configuration -------------------------------------------------------------

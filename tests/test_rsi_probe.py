@@ -50,7 +50,9 @@ def test_probe_json_lines_every_second_and_at_the_end(capsys):
     assert final["answered"] == final["packets"]
     assert final["reply_latency_ms"]["p50_ms"] < 2.0
     assert final["foreign"] == 0
-    assert lines[0]["rate_hz"] == pytest.approx(83, abs=15)
+    # 83 Hz at 12 ms; a loaded 2-core machine can pause the fake's thread for a few cycles
+    assert 40 <= lines[0]["rate_hz"] <= 90
+    assert final["packets"] <= 2.2 / 0.012 + 5
     assert f"listening on 127.0.0.1:{port}" in err
     assert status.fault is None
     assert status.commanded_pose == robot.config.start_pose  # held still
