@@ -653,6 +653,23 @@ async def test_a_late_duplicate_in_relative_mode_does_not_re_arm_max_total():
     assert endpoint.stats().stale == 1
 
 
+async def test_the_first_packet_after_a_silence_starts_a_run_before_the_watchdog_sees_it():
+    async with RsiEndpoint(config(link_lost_s=0.1)) as endpoint:
+        assert endpoint._watchdog is not None
+        endpoint._watchdog.cancel()  # only the packet path can notice the silence now
+        robot = SimulatorRobot(endpoint.local_address)
+        try:
+            robot.ipoc = 100
+            await robot.cycle()
+            await asyncio.sleep(0.15)
+            robot.ipoc = 5  # RSI_ON again: a new IPOC sequence
+            await robot.cycle()
+        finally:
+            robot.close()
+    assert endpoint.stats().links_lost == 1
+    assert endpoint.stats().stale == 0
+
+
 async def test_a_genuine_rsi_restart_after_rsi_timeout_starts_a_new_run():
     recorder = Recorder()
     offset = lambda state: (1.0, 0, 0, 0, 0, 0)  # noqa: E731

@@ -65,7 +65,14 @@ class RsiConfig(BaseModel):
         "checked too. A step toward the box is always allowed",
     )
     workspace_max_mm: Triple | None = Field(None, description="the box's other corner, X Y Z")
-    link_lost_s: float = Field(0.5, gt=0, le=60, description="silence that declares the link lost")
+    link_lost_s: float = Field(
+        0.5,
+        gt=0,
+        le=60,
+        description="silence that declares the link lost; a new RSI run (new reference, totals "
+        "from zero) starts only after it, so keep it below the controller's restart time "
+        "(about 1 s from RSITimeout to the next RSI_ON)",
+    )
     reply_warn_ms: float = Field(2.0, gt=0, description="replies slower than this are counted")
     send_stop_on_close: bool = Field(True, description="answer Stop=1 while closing")
 
