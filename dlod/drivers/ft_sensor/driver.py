@@ -646,6 +646,14 @@ class FtDriver:
         bus = None
         if self._given_bus is None and self._bus is not None:
             bus, self._bus = self._bus, None
+        if notifier is not None:
+            # The loop's readers (buses with a descriptor, such as slcan) go here, on the loop:
+            # notifier.stop() would remove them from its thread, and a cancelled stop would
+            # leave them reading a bus that is being shut down.
+            for reader in getattr(notifier, "_readers", ()):
+                if isinstance(reader, int):
+                    with contextlib.suppress(Exception):
+                        self._running_loop().remove_reader(reader)
         if notifier is not None or bus is not None:
             # One thread for both: cancelled (close() during a reconnect), it still shuts the
             # bus down after the notifier, while the event loop goes on.
