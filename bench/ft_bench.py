@@ -53,7 +53,7 @@ async def measure(args: argparse.Namespace, port: int) -> dict[str, object]:
     bus = BusConfig(interface="socketcand", host="127.0.0.1", port=port)
     fields: dict[str, object] = {"bus": bus, "poll_rate_hz": args.rate}
     if args.stream:
-        fields.update(mode="stream", stream_period_ms=args.stream)
+        fields.update(mode="stream", stream_period_s=args.stream / 1000.0)
     config = FtConfig.model_validate(fields)
     in_driver: list[float] = []
     at_consumer: list[float] = []
@@ -106,7 +106,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rate", type=float, default=500.0, help="poll rate, Hz (500)")
     parser.add_argument("--seconds", type=float, default=10.0, help="measured time (10)")
-    parser.add_argument("--stream", type=int, metavar="MS", help="stream every MS ms instead")
+    parser.add_argument(
+        "--stream", type=int, metavar="MS", help="stream every MS milliseconds instead"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     hub, port = start_hub()

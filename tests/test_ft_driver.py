@@ -42,7 +42,7 @@ from fakes.ft_sensor import (
 from tests.ft_doubles import Load
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "ft.toml"
-FAST = {"poll_rate_hz": 400.0, "link_lost_after_ms": 300.0, "reconnect_interval_ms": 100.0}
+FAST = {"poll_rate_hz": 400.0, "link_lost_s": 0.3, "reconnect_interval_s": 0.1}
 
 
 @pytest.fixture
@@ -122,7 +122,7 @@ async def test_raw_and_tared_side_by_side(ft: FtDriver, sensor: FakeFtSensor, lo
     assert len(sample.gauges) == 6
     received = await ft.next_sample()
     age_at_receipt_s = time.monotonic() - received.stamp_s
-    assert 0.0 <= age_at_receipt_s < ft.config.stale_max_age_ms / 1000.0  # stamped on arrival
+    assert 0.0 <= age_at_receipt_s < ft.config.stale_max_age_s  # stamped on arrival
     assert all(a.stamp_s <= b.stamp_s for a, b in itertools.pairwise(batch))
     assert [s.sequence for s in batch] == list(range(batch[0].sequence, batch[-1].sequence + 1))
 
@@ -144,7 +144,7 @@ async def test_tare_on_start_and_bias_exposed_and_restored(served, channel, sens
 async def test_silent_board_fails_start_up_with_a_timeout(sensor, channel, no_leaks):
     sensor.faults.silent = True
     with VirtualBusSensor(sensor, channel):
-        driver = FtDriver(virtual(channel, reply_timeout_ms=20, start_up_retries=1))
+        driver = FtDriver(virtual(channel, reply_timeout_s=0.02, start_up_retries=1))
         with pytest.raises(DeviceTimeoutError, match="SET_CALIBRATION"):
             await driver.start()
         await driver.close()
@@ -159,7 +159,7 @@ async def test_wrong_units_are_refused(channel, no_leaks):
 async def test_old_firmware_without_unit_codes_starts(sensor, channel, no_leaks):
     sensor.faults.ignored_opcodes = frozenset({0x8})
     with VirtualBusSensor(sensor, channel):
-        async with FtDriver(virtual(channel, reply_timeout_ms=20, start_up_retries=0)) as ft:
+        async with FtDriver(virtual(channel, reply_timeout_s=0.02, start_up_retries=0)) as ft:
             assert ft.info is not None
             assert ft.info.units is None
             await ft.next_sample()
@@ -380,7 +380,7 @@ async def test_poll_rate_latency_and_age(ft):
 
 
 async def test_streaming_mode(served, channel, sensor):
-    config = virtual(channel, mode="stream", stream_period_ms=5)
+    config = virtual(channel, mode="stream", stream_period_s=0.005)
     async with FtDriver(config) as ft:
         assert 120 <= await achieved_rate_hz(ft) <= 210  # 200 Hz configured
         assert sensor.streaming_period_s == 0.005
@@ -389,7 +389,7 @@ async def test_streaming_mode(served, channel, sensor):
 
 
 async def test_a_reset_board_loses_its_stream_and_the_driver_restarts_it(served, channel, sensor):
-    async with FtDriver(virtual(channel, mode="stream", stream_period_ms=5)) as ft:
+    async with FtDriver(virtual(channel, mode="stream", stream_period_s=0.005)) as ft:
         await ft.next_sample()
         sensor.power_cycle()
         await wait_event(ft, FtEventKind.TIMEOUT)
@@ -475,8 +475,14 @@ def test_bad_settings_name_their_key(tmp_path, text, key):
 
 
 def test_link_lost_comes_after_a_timeout():
-    with pytest.raises(ValueError, match="link_lost_after_ms"):
-        FtConfig(reply_timeout_ms=200, link_lost_after_ms=100)
+    with pytest.raises(ValueError, match="link_lost_s"):
+        FtConfig(reply_timeout_s=0.2, link_lost_s=0.1)
+
+
+def test_the_stream_period_is_whole_milliseconds():
+    assert FtConfig(stream_period_s=0.005).stream_wire_ms == 5
+    with pytest.raises(ValueError, match="whole milliseconds"):
+        FtConfig(stream_period_s=0.0025)
 
 
 # Across processes' transports: the socketcand hub over TCP, slcan on a pty and socket://

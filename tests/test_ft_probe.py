@@ -64,7 +64,7 @@ def test_probe_from_the_cell_file_with_status_bits(hub, sensor, tmp_path, capsys
     sensor.faults.status_bits = 0x0800
     cell = tmp_path / "cell.toml"
     cell.write_text(
-        "[ft]\nmode = 'stream'\nstream_period_ms = 4\n"
+        "[ft]\nmode = 'stream'\nstream_period_s = 0.004\n"
         f"[ft.bus]\ninterface = 'socketcand'\nhost = '{hub.host}'\nport = {hub.port}\n"
     )
     assert main(["probe", "ft", "--config", str(cell), "--seconds", "0.4", "--json"]) == 0

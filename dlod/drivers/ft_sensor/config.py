@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 BusOption = str | int | float | bool
 
@@ -89,7 +89,7 @@ class FtConfig(BaseModel):
 
     Times carry their unit in the name. ``mode = "poll"`` (ATI's way) asks for a reading at
     ``poll_rate_hz``; ``mode = "stream"`` uses the project's non-ATI extension (opcode 0xA)
-    with ``stream_period_ms``.
+    with ``stream_period_s`` (the sensor takes whole milliseconds, 1..65535).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -99,8 +99,8 @@ class FtConfig(BaseModel):
     calibration_slot: int = Field(0, ge=0, le=15)
     mode: Literal["poll", "stream"] = "poll"
     poll_rate_hz: float = Field(500.0, gt=0.0, le=4000.0)
-    stream_period_ms: int = Field(2, ge=1, le=65535)
-    reply_timeout_ms: float = Field(100.0, gt=0.0, le=10_000.0)
+    stream_period_s: float = Field(0.002, ge=0.001, le=65.535)
+    reply_timeout_s: float = Field(0.1, gt=0.0, le=10.0)
     start_up_retries: int = Field(2, ge=0, le=100)
     tare_samples: int = Field(100, ge=1, le=100_000)
     tare_on_start: bool = False
@@ -109,24 +109,31 @@ class FtConfig(BaseModel):
     gauge_jump_counts: int | None = Field(None, ge=1, le=65535)
     """Report a gauge that moves more than this between two readings (a knock, a slipped
     mounting); ATI calls unloaded jumps above 80 counts abnormal. None: not watched."""
-    stale_max_age_ms: float = Field(50.0, gt=0.0, le=60_000.0)
-    link_lost_after_ms: float = Field(500.0, gt=0.0, le=60_000.0)
-    reconnect_interval_ms: float = Field(500.0, gt=0.0, le=60_000.0)
+    stale_max_age_s: float = Field(0.05, gt=0.0, le=60.0)
+    link_lost_s: float = Field(0.5, gt=0.0, le=60.0)
+    reconnect_interval_s: float = Field(0.5, gt=0.0, le=60.0)
+
+    @field_validator("stream_period_s")
+    @classmethod
+    def _whole_milliseconds(cls, period_s: float) -> float:
+        if abs(period_s * 1000.0 - round(period_s * 1000.0)) > 1e-6:
+            raise ValueError("must be whole milliseconds: the sensor's stream period is in ms")
+        return period_s
 
     @model_validator(mode="after")
     def _link_lost_after_a_timeout(self) -> FtConfig:
-        if self.link_lost_after_ms < self.reply_timeout_ms:
-            raise ValueError("link_lost_after_ms must be at least reply_timeout_ms")
+        if self.link_lost_s < self.reply_timeout_s:
+            raise ValueError("link_lost_s must be at least reply_timeout_s")
         return self
 
     @property
-    def reply_timeout_s(self) -> float:
-        """The reply timeout in seconds."""
-        return self.reply_timeout_ms / 1000.0
+    def stream_wire_ms(self) -> int:
+        """``stream_period_s`` as the sensor takes it: whole milliseconds."""
+        return round(self.stream_period_s * 1000.0)
 
     @property
     def sample_period_s(self) -> float:
         """The period samples are expected at."""
         if self.mode == "stream":
-            return self.stream_period_ms / 1000.0
+            return self.stream_period_s
         return 1.0 / self.poll_rate_hz

@@ -13,7 +13,7 @@ every frame is handled on the event loop and stamped there with ``time.monotonic
 
 Start-up (ATI manual 10.1): set the calibration slot and check the echo, read the six matrix
 rows, CpF/CpT, unit codes, serial number and firmware; then poll at ``poll_rate_hz`` (one
-request in flight, reply timeout ``reply_timeout_ms``; after a timeout the next request waits
+request in flight, reply timeout ``reply_timeout_s``; after a timeout the next request waits
 one more timeout for the late reply, which is counted and dropped, since the board's replies
 carry no tag) or stream (not ATI, opcode 0xA).
 
@@ -22,9 +22,9 @@ task: reply timeouts (:class:`~dlod.errors.DeviceTimeoutError`), a reading that 
 critical status bits, saturation, requests the bus did not take (``bus.send(msg, timeout=0)``
 on the loop), frames that are not the protocol
 (:class:`~dlod.errors.ProtocolError`), link lost (:class:`~dlod.errors.LinkLostError`: silence
-for ``link_lost_after_ms`` or a bus error; a bus the driver opened is reopened and the start-up
-repeated every ``reconnect_interval_ms``) and link restored. :meth:`FtDriver.fresh` raises
-LinkLostError when the newest sample is older than ``stale_max_age_ms``.
+for ``link_lost_s`` or a bus error; a bus the driver opened is reopened and the start-up
+repeated every ``reconnect_interval_s``) and link restored. :meth:`FtDriver.fresh` raises
+LinkLostError when the newest sample is older than ``stale_max_age_s``.
 """
 
 from __future__ import annotations
@@ -476,11 +476,11 @@ class FtDriver:
         return self._latest
 
     def fresh(self, max_age_s: float | None = None) -> FtSample:
-        """The newest sample if it is at most ``max_age_s`` old (default ``stale_max_age_ms``).
+        """The newest sample if it is at most ``max_age_s`` old (default ``stale_max_age_s``).
 
         :raises ~dlod.errors.LinkLostError: no sample, or the newest is older (``silence_s``).
         """
-        limit_s = self.config.stale_max_age_ms / 1000.0 if max_age_s is None else max_age_s
+        limit_s = self.config.stale_max_age_s if max_age_s is None else max_age_s
         age = age_s(self._latest.stamp_s if self._latest else None)
         if self._latest is None or age > limit_s:
             raise LinkLostError(
@@ -574,7 +574,7 @@ class FtDriver:
         await asyncio.sleep(RESET_SILENCE_S)
         self.info = await self._start_up()
         if self.config.mode == "stream":
-            self._send(codec.start_stream(self.config.stream_period_ms, self.config.base_id))
+            self._send(codec.start_stream(self.config.stream_wire_ms, self.config.base_id))
         return self.info
 
     # Events and statistics
@@ -754,11 +754,11 @@ class FtDriver:
                     if self._given_bus is None:
                         await self._reconnect()
                     else:
-                        await asyncio.sleep(self.config.reconnect_interval_ms / 1000.0)
+                        await asyncio.sleep(self.config.reconnect_interval_s)
             except Exception as error:  # noqa: BLE001 - a bug must not end the polling silently
                 self._internal_error("in the poll/stream supervisor", error)
                 self._lose_link(f"internal error: {error!r}")
-                await asyncio.sleep(self.config.reconnect_interval_ms / 1000.0)
+                await asyncio.sleep(self.config.reconnect_interval_s)
 
     async def _poll(self) -> None:
         """One gauge request in flight at a time, on absolute deadlines at poll_rate_hz."""
@@ -793,22 +793,22 @@ class FtDriver:
     async def _stream(self) -> None:
         """Start the stream, then watch it: a silent reply timeout restarts it."""
         timeout_s = max(self.config.reply_timeout_s, 3 * self.config.sample_period_s)
-        self._send(codec.start_stream(self.config.stream_period_ms, self.config.base_id))
+        self._send(codec.start_stream(self.config.stream_wire_ms, self.config.base_id))
         while not self._closed:
             await asyncio.sleep(timeout_s / 2)
             self._check_link()
             if time.monotonic() - self._last_rx_s > timeout_s:
                 self._timeout(f"stream silent for {timeout_s * 1e3:.0f} ms", timeout_s)
-                self._send(codec.start_stream(self.config.stream_period_ms, self.config.base_id))
+                self._send(codec.start_stream(self.config.stream_wire_ms, self.config.base_id))
 
     def _check_link(self) -> None:
-        """Raise _LinkDownError on a bus error, or after link_lost_after_ms without a reading."""
+        """Raise _LinkDownError on a bus error, or after link_lost_s without a reading."""
         if self._bus_error is not None:
             error, self._bus_error = self._bus_error, None
             if self._link_up:
                 raise _LinkDownError(f"bus error: {error}")
         silence_s = time.monotonic() - self._last_rx_s
-        if self._link_up and silence_s * 1e3 > self.config.link_lost_after_ms:
+        if self._link_up and silence_s > self.config.link_lost_s:
             raise _LinkDownError(f"no reading for {silence_s * 1e3:.0f} ms")
 
     def _lose_link(self, reason: str) -> None:
@@ -823,10 +823,10 @@ class FtDriver:
         self._event(FtEventKind.LINK_LOST, str(error), error)
 
     async def _reconnect(self) -> None:
-        """Reopen the bus and redo the start-up every reconnect_interval_ms until it works."""
+        """Reopen the bus and redo the start-up every reconnect_interval_s until it works."""
         while not self._closed:
             await self._disconnect()
-            await asyncio.sleep(self.config.reconnect_interval_ms / 1000.0)
+            await asyncio.sleep(self.config.reconnect_interval_s)
             try:
                 await self._connect()
             except DeviceError as error:  # _LinkDownError included

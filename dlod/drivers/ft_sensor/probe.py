@@ -41,7 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bitrate", type=int, help="bit rate for interfaces that set it")
     parser.add_argument("--seconds", type=float, default=5.0, help="how long to watch (5)")
     parser.add_argument("--rate", type=float, metavar="HZ", help="poll rate instead of config's")
-    parser.add_argument("--stream", type=int, metavar="MS", help="stream every MS ms (not ATI)")
+    parser.add_argument(
+        "--stream", type=int, metavar="MS", help="stream every MS milliseconds (not ATI)"
+    )
     parser.add_argument("--tare", action="store_true", help="tare before watching")
     parser.add_argument("--json", action="store_true", help="print one JSON summary at the end")
 
@@ -98,7 +100,7 @@ def probe_config(args: argparse.Namespace) -> FtConfig:
         changes["poll_rate_hz"] = args.rate
         changes["mode"] = "poll"
     if args.stream:
-        changes["stream_period_ms"] = args.stream
+        changes["stream_period_s"] = args.stream / 1000.0
         changes["mode"] = "stream"
     return FtConfig.model_validate({**config.model_dump(), **changes})
 
