@@ -146,14 +146,14 @@ async def test_silent_board_fails_start_up_with_a_timeout(sensor, channel, no_le
     with VirtualBusSensor(sensor, channel):
         driver = FtDriver(virtual(channel, reply_timeout_s=0.02, start_up_retries=1))
         with pytest.raises(DeviceTimeoutError, match="SET_CALIBRATION"):
-            await driver.start()
+            await driver.open()
         await driver.close()
 
 
 async def test_wrong_units_are_refused(channel, no_leaks):
     sensor = FakeFtSensor(config=FtSensorConfig(force_unit_code=1))  # lbf
     with VirtualBusSensor(sensor, channel), pytest.raises(DeviceError, match="not N/N·m"):
-        await FtDriver(virtual(channel)).start()
+        await FtDriver(virtual(channel)).open()
 
 
 async def test_old_firmware_without_unit_codes_starts(sensor, channel, no_leaks):
@@ -177,7 +177,7 @@ async def test_a_bad_calibration_slot_is_a_critical_status(channel, no_leaks):
 async def test_a_wrong_calibration_echo_is_refused(channel, no_leaks):
     with can.Bus(interface="virtual", channel=channel) as board:
         config = virtual(channel, calibration_slot=2)
-        start = asyncio.ensure_future(FtDriver(config).start())
+        start = asyncio.ensure_future(FtDriver(config).open())
         request = await ft_driver._in_thread(lambda: board.recv(1.0), "ft-test: recv")
         assert request is not None
         assert request.arbitration_id == 0x206
@@ -190,7 +190,7 @@ async def test_close_twice_and_start_once(served, channel):
     driver = FtDriver(virtual(channel))
     async with driver:
         with pytest.raises(RuntimeError):
-            await driver.start()
+            await driver.open()
     await driver.close()
     await driver.close()
 
@@ -550,7 +550,7 @@ async def test_a_hub_that_stops_and_comes_back_is_reconnected(sensor, no_leaks):
 async def test_a_bus_that_does_not_open_is_a_device_error(bus, no_leaks):
     started = time.monotonic()
     with pytest.raises(DeviceError, match="cannot open the bus"):
-        await FtDriver(FtConfig(bus=bus)).start()
+        await FtDriver(FtConfig(bus=bus)).open()
     assert time.monotonic() - started < 2  # not python-can's 10 s of connect retries
 
 
@@ -671,7 +671,7 @@ async def test_close_during_a_slow_reconnect_does_not_block_the_loop(
     monkeypatch.setattr(ft_driver, "_open_bus", slow_open)
     monkeypatch.setattr(ft_driver, "_shutdown", recorded_shutdown)
     ft = FtDriver(virtual(channel))
-    await ft.start()
+    await ft.open()
     await ft.next_sample()
     sensor.faults.silent = True
     await wait_event(ft, FtEventKind.LINK_LOST)

@@ -700,7 +700,8 @@ async def test_a_genuine_rsi_restart_after_rsi_timeout_starts_a_new_run():
 
 
 async def test_close_twice_and_a_taken_port():
-    endpoint = await RsiEndpoint(config()).open()
+    endpoint = RsiEndpoint(config())
+    await endpoint.open()
     port = endpoint.local_address[1]
     with pytest.raises(DeviceError, match=f"cannot listen on 127.0.0.1:{port}"):
         await RsiEndpoint(config(listen_port=port)).open()

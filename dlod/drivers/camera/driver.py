@@ -20,9 +20,8 @@ import contextlib
 import dataclasses
 import logging
 from collections.abc import AsyncIterator
-from types import TracebackType
-from typing import Self
 
+from dlod.drivers.base import Device
 from dlod.drivers.camera.config import CameraConfig
 from dlod.drivers.camera.source import (
     JOIN_POLL_S,
@@ -40,7 +39,7 @@ _logger = logging.getLogger(__name__)
 WATCHDOG_CHECKS_PER_AGE = 4  # the watchdog looks this often per max_frame_age_s
 
 
-class Camera:
+class Camera(Device):
     """A camera's newest frames, for one consumer on one event loop.
 
     :param config: the ``[camera]`` section.
@@ -61,18 +60,6 @@ class Camera:
         self._stale = False
         self._stale_events = 0
         self._closed = False
-
-    async def __aenter__(self) -> Self:
-        await self.open()
-        return self
-
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        await self.close()
 
     async def open(self) -> None:
         """Start capturing and wait for the first frame.

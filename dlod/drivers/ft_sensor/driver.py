@@ -40,12 +40,12 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from types import TracebackType
-from typing import Any, Self, TypeVar
+from typing import Any, TypeVar
 
 import can
 import numpy as np
 
+from dlod.drivers.base import Device
 from dlod.drivers.ft_sensor import codec
 from dlod.drivers.ft_sensor.codec import (
     DEVICE,
@@ -350,7 +350,7 @@ _REQUEST_OF: dict[type[Reply], int] = {
 }
 
 
-class FtDriver:
+class FtDriver(Device):
     """The F/T sensor of the cell over python-can; an async context manager.
 
     :param config: the ``[ft]`` section.
@@ -416,19 +416,7 @@ class FtDriver:
 
     # Life cycle
 
-    async def __aenter__(self) -> Self:
-        await self.start()
-        return self
-
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        await self.close()
-
-    async def start(self) -> None:
+    async def open(self) -> None:
         """Open the bus, run the start-up sequence, start polling or streaming, tare if asked.
 
         :raises ~dlod.errors.DeviceTimeoutError: the board does not answer a start-up request.
@@ -436,7 +424,7 @@ class FtDriver:
             unit codes are wrong.
         """
         if self._started:
-            raise RuntimeError("an FtDriver starts once")
+            raise RuntimeError("an FtDriver opens once")
         self._started = True
         self._loop = asyncio.get_running_loop()
         try:
@@ -1046,7 +1034,7 @@ class FtDriver:
     def _running_loop(self) -> asyncio.AbstractEventLoop:
         """The loop the driver started on."""
         if self._loop is None:
-            raise RuntimeError("FtDriver is not started")
+            raise RuntimeError("FtDriver is not open")
         return self._loop
 
 

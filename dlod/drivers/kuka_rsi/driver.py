@@ -57,9 +57,9 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import TracebackType
 from typing import Any
 
+from dlod.drivers.base import Device
 from dlod.drivers.kuka_rsi.codec import DEVICE, RobState, SenFormat, Values6, parse_rob
 from dlod.drivers.kuka_rsi.config import RsiConfig, Triple
 from dlod.drivers.stats import LatencyStats, Percentiles, RateMeter, age_s
@@ -364,7 +364,7 @@ class _Protocol(asyncio.DatagramProtocol):
             self.closed.set_result(None)
 
 
-class RsiEndpoint:
+class RsiEndpoint(Device):
     """The PC side of RSI Ethernet XML on one UDP port; an async context manager.
 
     :param config: the ``[robot]`` section.
@@ -412,12 +412,12 @@ class RsiEndpoint:
 
     # -- public API ---------------------------------------------------------------------------
 
-    async def open(self) -> RsiEndpoint:
+    async def open(self) -> None:
         """Bind the socket and start the link watchdog."""
         if self._closed:
             raise DeviceError(DEVICE, "the endpoint is closed")
         if self._transport is not None:
-            return self
+            return
         loop = asyncio.get_running_loop()
         self._sock = self._bind()
         try:
@@ -433,7 +433,6 @@ class RsiEndpoint:
         host, port = self.local_address
         self._watchdog = asyncio.create_task(self._watch(), name=f"rsi watchdog {host}:{port}")
         logger.info("robot: RSI endpoint listening on %s:%d", host, port)
-        return self
 
     async def close(self) -> None:
         """Stop answering, release the socket, end the watchdog; safe to call twice."""
@@ -453,17 +452,6 @@ class RsiEndpoint:
         elif self._sock is not None:
             self._sock.close()
         self._link_up.clear()
-
-    async def __aenter__(self) -> RsiEndpoint:
-        return await self.open()
-
-    async def __aexit__(
-        self,
-        kind: type[BaseException] | None,
-        error: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        await self.close()
 
     @property
     def local_address(self) -> tuple[str, int]:
