@@ -105,7 +105,7 @@ async def scenario(cycles: int, cycle_ms: float, load: bool, rt: bool) -> dict[s
     finally:
         gc.unfreeze()
     robot = json.loads(out)
-    latency = stats.reply_latency.as_ms()
+    latency = stats.latency.as_ms()
     name = ("load" if load else "idle") + (", SCHED_FIFO" if rt else "")
     return {"scenario": name, **latency, **robot, "over_cycle": stats.slow_replies}
 

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import pytest
 
-from dlod.drivers.camera import Camera, CameraConfig, Frame, SourceState
+from dlod.drivers.camera import Camera, CameraConfig, CameraEventKind, Frame, SourceState
 from dlod.errors import ConfigError, DeviceError, DeviceTimeoutError, LinkLostError
 from fakes.camera import FakeCamera, MjpegServer, Renderer
 from fakes.camera import Frame as FakeFrame
@@ -98,8 +98,8 @@ async def test_frames_from_the_mjpeg_stream(renderer, no_leaks):
     assert np.all(np.diff(stamps) > 0)
     assert np.median(np.diff(stamps)) == pytest.approx(PERIOD_S, abs=0.01)
     assert (stats.width_px, stats.height_px, stats.fourcc) == (640, 480, "MJPG")
-    assert stats.state == "streaming"
-    assert stats.frames >= 6
+    assert stats.state is SourceState.STREAMING
+    assert stats.received >= 6
     assert stats.reconnects == stats.open_failures == stats.read_failures == 0
     assert stats.interval.p50_s == pytest.approx(PERIOD_S, abs=0.01)
     assert stats.age_s < 0.2
@@ -134,8 +134,8 @@ async def test_the_stream_survives_the_server_going_away(renderer, no_leaks, cap
                 with pytest.raises(DeviceTimeoutError, match="no reply to a new frame"):
                     await camera.next_frame(timeout_s=0.1)
                 await wait_until(lambda: camera.stale)
-                with pytest.raises(LinkLostError, match="no frame for") as lost:
-                    camera.fresh_frame()
+                with pytest.raises(LinkLostError, match=r"newest is .* ms old") as lost:
+                    camera.fresh()
                 assert lost.value.silence_s is not None
                 assert lost.value.silence_s > 0.2
                 await asyncio.sleep(0.6)  # back-off: 0.05, 0.1, 0.2, 0.2, ... s
@@ -143,21 +143,34 @@ async def test_the_stream_survives_the_server_going_away(renderer, no_leaks, cap
                 server = MjpegServer(cam, port=port).start()
                 again = await camera.next_frame(timeout_s=3.0)
                 await wait_until(lambda: not camera.stale)
-                assert camera.fresh_frame().index >= again.index
+                assert camera.fresh().index >= again.index
                 stats = camera.stats()
+                events = camera.pending_events()
         finally:
             server.close()
-    assert down.state == "opening"
+    assert down.state is SourceState.OPENING
     assert down.read_failures == 1
     assert 4 <= down.open_failures <= 10  # doubling back-off; without it, hundreds
     assert "cannot open" in (down.last_error or "")
     assert again.index > before.index
     assert again.capture_s > before.capture_s
     assert stats.reconnects == 1
-    assert stats.stale_events == 1
-    assert stats.state == "streaming"
-    assert "stale: no frame for" in caplog.text
-    assert "frames again" in caplog.text
+    assert stats.link_losses == 1
+    assert stats.state is SourceState.STREAMING
+    assert "link lost: no frame for" in caplog.text
+    assert "link restored: frames again" in caplog.text
+    kinds = [event.kind for event in events]
+    assert kinds[0] is CameraEventKind.READ_FAILED
+    assert kinds.count(CameraEventKind.OPEN_FAILED) == stats.open_failures
+    assert kinds.count(CameraEventKind.LINK_LOST) == kinds.count(CameraEventKind.RECONNECTED) == 1
+    lost_at = kinds.index(CameraEventKind.LINK_LOST)
+    assert kinds.index(CameraEventKind.RECONNECTED) > lost_at
+    assert kinds[-1] is CameraEventKind.LINK_RESTORED
+    assert all(
+        e.error is not None
+        for e in events
+        if e.kind is not CameraEventKind.RECONNECTED and e.kind is not CameraEventKind.LINK_RESTORED
+    )
 
 
 async def test_a_source_that_never_opens_is_a_clear_timeout(no_leaks):
@@ -189,7 +202,7 @@ async def test_a_recording_plays_at_its_rate_and_ends(tmp_path, no_leaks):
     stamps = np.array([frame.capture_s for frame in frames])
     assert np.all(np.diff(stamps) > 0)
     assert np.median(np.diff(stamps)) == pytest.approx(0.02, abs=0.005)
-    assert stats.state == SourceState.ENDED.value
+    assert stats.state is SourceState.ENDED
     assert stats.dropped == 0
     assert stats.read_failures == 0  # the end of a recording is not a failure
 
@@ -220,7 +233,7 @@ async def test_close_is_idempotent_and_ends_waiting_consumers(renderer, no_leaks
         await camera.close()
         with pytest.raises(LinkLostError, match="closed"):
             await camera.next_frame()
-        with pytest.raises(RuntimeError, match="once"):
+        with pytest.raises(DeviceError, match="opens once"):
             await camera.open()
     assert len(frames) >= 3
 
@@ -236,10 +249,15 @@ async def test_tasks_threads_and_errors_carry_the_name(renderer, no_leaks):
     assert "hand camera: capture" in threads
 
 
-async def test_not_open_is_an_error():
+async def test_before_open_frames_are_an_error_and_the_stats_say_nothing_came():
     camera = Camera(config("0"))
-    with pytest.raises(RuntimeError, match="not open"):
-        camera.stats()
+    with pytest.raises(DeviceError, match="camera: the driver is not open"):
+        await camera.next_frame()
+    with pytest.raises(LinkLostError, match="no value yet"):
+        camera.fresh()
+    stats = camera.stats()
+    assert (stats.received, stats.link_up, stats.age_s) == (0, False, float("inf"))
+    assert stats.as_dict()["age_ms"] is None
 
 
 VIDEO_DEVICES = sorted(glob.glob("/dev/video*"))
@@ -487,7 +505,7 @@ async def test_a_frozen_stream_times_out_and_is_reopened(no_leaks):
     assert frame.image.shape == (48, 64, 3)
     assert server.clients == 2
     assert stats.read_failures == 1
-    assert stats.stale_events == 1
+    assert stats.link_losses == 1
     assert "reading" in (stats.last_error or "")
 
 

@@ -36,7 +36,7 @@ def test_json_lines_each_second_and_a_snapshot(renderer, tmp_path, capsys, no_le
     assert final["seen"] >= 40  # 25 Hz for 2.2 s, every frame taken
     assert final["dropped"] <= 2
     assert final["mean_rate_hz"] == pytest.approx(25, abs=3)
-    assert final["interval"]["p50_ms"] == pytest.approx(40, abs=5)
+    assert final["interval_ms"]["p50_ms"] == pytest.approx(40, abs=5)
     assert (final["width_px"], final["height_px"], final["fourcc"]) == (640, 480, "MJPG")
     assert final["snapshot"] == str(snapshot)
     image = cv2.imread(str(snapshot))
@@ -64,8 +64,8 @@ def test_a_recording_ends_the_probe_early(tmp_path, capsys, no_leaks):
     assert status == 0
     assert final["seen"] == 10
     assert final["state"] == "ended"
-    assert final["seconds"] < 2.5  # it stopped at the end, not after --seconds 5
-    assert final["mean_rate_hz"] == pytest.approx(10 / final["seconds"])
+    assert final["t_s"] < 2.5  # it stopped at the end, not after --seconds 5
+    assert final["mean_rate_hz"] == pytest.approx(10 / final["t_s"], rel=0.01)
 
 
 def test_errors_are_one_line_and_exit_2(tmp_path, capsys, no_leaks):

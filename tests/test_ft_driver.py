@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from dlod.config import load_section
+from dlod.drivers import base as device_base
 from dlod.drivers.ft_sensor import FtConfig, FtDriver, FtEventKind
 from dlod.drivers.ft_sensor import driver as ft_driver
 from dlod.drivers.ft_sensor.codec import Status
@@ -81,6 +82,7 @@ async def wait_event(ft: FtDriver, kind: FtEventKind, timeout_s: float = 2.0) ->
     while True:
         event = await ft.next_event(max(deadline - time.monotonic(), 0.001))
         if event.kind is kind:
+            assert isinstance(event, FtEvent)
             return event
 
 
@@ -189,7 +191,7 @@ async def test_a_wrong_calibration_echo_is_refused(channel, no_leaks):
 async def test_close_twice_and_start_once(served, channel):
     driver = FtDriver(virtual(channel))
     async with driver:
-        with pytest.raises(RuntimeError):
+        with pytest.raises(DeviceError, match="ft: a driver opens once"):
             await driver.open()
     await driver.close()
     await driver.close()
@@ -361,9 +363,9 @@ RARE_TIMEOUTS = 2  # a 100 ms reply timeout a loaded machine may cause now and t
 
 
 async def achieved_rate_hz(ft: FtDriver, seconds: float = RATE_WINDOW_S) -> float:
-    before = ft.stats().samples
+    before = ft.stats().received
     await asyncio.sleep(seconds)
-    return (ft.stats().samples - before) / seconds
+    return (ft.stats().received - before) / seconds
 
 
 async def test_poll_rate_latency_and_age(ft):
@@ -619,7 +621,7 @@ async def test_the_whole_cell_in_another_process_with_its_sensor_faults(cell):
             FtEventKind.INCOMPLETE,
         ):
             await wait_event(ft, kind, timeout_s=3.0)
-        assert ft.stats().samples > 300
+        assert ft.stats().received > 300
 
 
 # The event loop is never blocked by the driver's threads
@@ -788,7 +790,7 @@ async def test_a_late_reply_is_counted_and_not_taken_for_the_next_request(ft, se
     before = ft.stats()
     await wait_event(ft, FtEventKind.LATE_REPLY)
     after = ft.stats()
-    assert after.samples == before.samples  # each reply is late: none is the next one's
+    assert after.received == before.received  # each reply is late: none is the next one's
     assert after.late_replies >= 2
     assert after.timeouts > before.timeouts
     sensor.faults.reply_delay_s = 0.0
@@ -799,7 +801,7 @@ async def test_a_late_reply_is_counted_and_not_taken_for_the_next_request(ft, se
 async def test_event_logging_is_rate_limited_per_kind_and_no_event_is_lost(
     ft, channel, monkeypatch, caplog
 ):
-    monkeypatch.setattr(ft_driver, "LOG_INTERVAL_S", 0.3)
+    monkeypatch.setattr(device_base, "LOG_INTERVAL_S", 0.3)
     caplog.set_level(logging.INFO, logger=ft_driver.__name__)
     bad = can.Message(arbitration_id=0x207, is_extended_id=False, data=b"\x00" * 5)
     with can.Bus(interface="virtual", channel=channel) as other:
@@ -809,7 +811,7 @@ async def test_event_logging_is_rate_limited_per_kind_and_no_event_is_lost(
             if ft.stats().protocol_errors == 50:
                 break
             await asyncio.sleep(0.01)
-        lines = [r.getMessage() for r in caplog.records if "ft protocol" in r.getMessage()]
+        lines = [r.getMessage() for r in caplog.records if "ft: protocol" in r.getMessage()]
         assert len(lines) == 1  # one line for a burst of 50
         await asyncio.sleep(0.35)
         other.send(bad)
@@ -817,7 +819,7 @@ async def test_event_logging_is_rate_limited_per_kind_and_no_event_is_lost(
             if ft.stats().protocol_errors == 51:
                 break
             await asyncio.sleep(0.01)
-    lines = [r.getMessage() for r in caplog.records if "ft protocol" in r.getMessage()]
+    lines = [r.getMessage() for r in caplog.records if "ft: protocol" in r.getMessage()]
     assert len(lines) == 2
     assert lines[1].endswith("(49 more not logged)")
     assert ft.stats().protocol_errors == 51  # every event counted

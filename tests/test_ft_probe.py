@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 
@@ -33,16 +34,29 @@ def bus_flag(hub: SocketcandHub) -> str:
     return f"socketcand:{hub.host}:{hub.port}:{hub.bus}"
 
 
-def test_probe_json_reports_rate_noise_status_and_age(hub, capsys):
-    argv = ["probe", "ft", "--bus", bus_flag(hub), "--seconds", "0.6", "--json"]
+def final_report(out: str) -> dict[str, Any]:
+    """The last JSON line, after checking that only it is final."""
+    lines = [json.loads(line) for line in out.splitlines()]
+    assert [line["final"] for line in lines] == [False] * (len(lines) - 1) + [True]
+    final: dict[str, Any] = lines[-1]
+    return final
+
+
+def test_probe_json_lines_report_rate_noise_status_and_age(hub, capsys):
+    argv = ["probe", "ft", "--bus", bus_flag(hub), "--seconds", "1.3", "--json"]
     assert main([*argv, "--rate", "300"]) == 0
-    report = json.loads(capsys.readouterr().out)
-    assert report["device"]["serial_number"] == "FTSIM001"
+    out = capsys.readouterr().out
+    report = final_report(out)
+    second = json.loads(out.splitlines()[0])
+    assert second["t_s"] == 1.0
+    assert second["device"] == "ft"
+    assert 150 < second["rate_hz"] < 320
+    assert report["sensor"]["serial_number"] == "FTSIM001"
     assert 150 < report["achieved_rate_hz"] < 320
-    assert report["stats"]["timeouts"] == 0
-    assert report["stats"]["status_flags"] == []
-    assert report["stats"]["age_ms"] < 50
-    assert report["stats"]["latency"]["p50_ms"] < 5
+    assert report["timeouts"] == 0
+    assert report["status_flags"] == []
+    assert report["age_ms"] < 50
+    assert report["latency_ms"]["p50_ms"] < 5
     sigma = report["axes"]["sigma"]
     assert 0.02 < sigma["Fz_N"] < 1.0  # 3 counts of gauge noise: about 0.2 N
     assert sigma["Tz_Nm"] < 0.01
@@ -52,7 +66,8 @@ def test_probe_tares_and_prints_lines_and_a_summary(hub, capsys):
     argv = ["probe", "ft", "--bus", bus_flag(hub), "--seconds", "1.2", "--tare"]
     assert main(argv) == 0
     out = capsys.readouterr().out
-    assert out.count("t=") == 2  # once a second
+    assert out.count("t=") == 1  # once a second
+    assert "total 1.2 s: " in out  # and the summary at the end
     assert "sensor FTSIM001 firmware 3.8.1" in out
     assert "per axis, tared" in out
     fz = next(line for line in out.splitlines() if line.strip().startswith("Fz_N"))
@@ -68,9 +83,10 @@ def test_probe_from_the_cell_file_with_status_bits(hub, sensor, tmp_path, capsys
         f"[ft.bus]\ninterface = 'socketcand'\nhost = '{hub.host}'\nport = {hub.port}\n"
     )
     assert main(["probe", "ft", "--config", str(cell), "--seconds", "0.4", "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    report = final_report(capsys.readouterr().out)
     assert report["config"]["mode"] == "stream"
-    assert "TEMPERATURE_HIGH" in report["stats"]["status_flags"]
+    assert "TEMPERATURE_HIGH" in report["status_flags"]
+    assert 0 < report["latency_ms"]["p50_ms"] < 50  # stream: the virtual bus's stamp to here
     assert report["events"]["status"] == 1
     assert 100 < report["achieved_rate_hz"] < 300
 
@@ -134,6 +150,6 @@ def test_probe_against_a_hub_in_another_process(capsys):
         hub.wait(5)
         if hub.stdout is not None:
             hub.stdout.close()
-    report = json.loads(capsys.readouterr().out)
+    report = final_report(capsys.readouterr().out)
     assert report["achieved_rate_hz"] > 250  # 500 Hz by default
-    assert report["stats"]["timeouts"] == 0
+    assert report["timeouts"] == 0

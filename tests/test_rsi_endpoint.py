@@ -72,7 +72,11 @@ class Recorder:
         self.events.append(event)
 
     def kinds(self) -> list[EventKind]:
-        return [e.kind for e in self.events]
+        return [EventKind(e.kind) for e in self.events]
+
+    def attach(self, endpoint: RsiEndpoint) -> RsiEndpoint:
+        endpoint.add_event_listener(self)  # type: ignore[arg-type]  # it sends RsiEvents only
+        return endpoint
 
 
 def fake(port: int, cycles: int, **changes: object) -> FakeRobot:
@@ -108,7 +112,7 @@ async def run(
     **robot_changes: object,
 ) -> tuple[RobotStatus, RsiEndpoint, Recorder]:
     recorder = Recorder()
-    async with RsiEndpoint(endpoint_config, command, on_event=recorder) as endpoint:
+    async with recorder.attach(RsiEndpoint(endpoint_config, command)) as endpoint:
         robot = robot_factory(endpoint.local_address[1], cycles, **robot_changes)
         robot.start()
         status = await finish(robot)
@@ -129,12 +133,12 @@ async def test_holds_still_at_4ms_on_the_wall_clock_late_answers_within_scheduli
     assert status.stats.late <= status.stats.overruns + SCHEDULING_SLACK
     assert status.commanded_pose == START
     stats = endpoint.stats()
-    assert stats.packets == 250
+    assert stats.received == 250
     assert stats.answered + stats.superseded + stats.stale == 250  # a late pair: newest only
     assert stats.answered >= 250 - status.stats.overruns - status.stats.late
     assert stats.late <= status.stats.late  # Delay D growth, seen one cycle later
-    assert stats.reply_latency.p50_s < 0.002  # bench/rsi_bench.py measures the tail
-    assert stats.interarrival.p50_s == pytest.approx(0.004, abs=0.001)
+    assert stats.latency.p50_s < 0.002  # bench/rsi_bench.py measures the tail
+    assert stats.interval.p50_s == pytest.approx(0.004, abs=0.001)
 
 
 async def test_relative_increments_move_the_robot():
@@ -214,7 +218,7 @@ async def test_stop_sends_the_stop_element_and_the_robot_ends_the_correction():
         return (0.1, 0, 0, 0, 0, 0)
 
     recorder = Recorder()
-    async with RsiEndpoint(config(), command, on_event=recorder) as endpoint:
+    async with recorder.attach(RsiEndpoint(config(), command)) as endpoint:
         endpoint_ref.append(endpoint)
         robot = lockstep(endpoint.local_address[1], 200)
         robot.start()
@@ -262,7 +266,7 @@ async def test_faults_are_reported_and_answers_stay_in_time(spec, late_at_most):
     assert status.stats.late_by_reason.get(LateReason.WRONG_IPOC, 0) <= late_at_most + slack
     stats = endpoint.stats()
     assert stats.answered >= 100 - late_at_most - slack - 1
-    assert stats.links_lost == 0
+    assert stats.link_losses == 0
     if spec.startswith("duplicate"):
         assert stats.stale + stats.superseded >= 20
     if spec.startswith(("drop", "silence")):
@@ -274,19 +278,20 @@ async def test_a_silent_robot_is_declared_lost_and_found_again():
     # 80 cycles of 12 ms (< Timeout 100) of silence against link_lost_s 0.3: a pause of the
     # fake's thread of that length on a loaded machine is rare, but would be one loss more
     endpoint_config = config(cycle_ms=12.0, link_lost_s=0.3)
-    async with RsiEndpoint(endpoint_config, on_event=recorder) as endpoint:
+    async with recorder.attach(RsiEndpoint(endpoint_config)) as endpoint:
         robot = fake(
             endpoint.local_address[1], 150, cycle_s=0.012, faults=parse_send_faults("silence@25:80")
         )
         robot.start()
         await endpoint.wait_link_up(2.0)
-        await until(lambda: endpoint.stats().links_lost)
-        with pytest.raises(LinkLostError, match="no <Rob> for") as lost:
-            endpoint.check()
+        await until(lambda: endpoint.stats().link_losses)
+        lost_ipoc = endpoint.latest.ipoc_number if endpoint.latest else 0
+        with pytest.raises(LinkLostError, match=r"newest is .* ms old") as lost:
+            endpoint.fresh()
         assert lost.value.silence_s is not None
         assert lost.value.silence_s > 0.3
         await endpoint.wait_link_up(2.0)
-        endpoint.check()
+        assert endpoint.fresh().ipoc_number > lost_ipoc
         status = await finish(robot)
         await until(lambda: not endpoint.link_up)
     assert status.fault is None
@@ -343,7 +348,7 @@ async def test_against_the_whole_fake_cell_in_another_process():
     assert cell.returncode == 0, err.decode()
     assert f"rsi: robot sends to 127.0.0.1:{endpoint.local_address[1]}" in out.decode()
     assert stats.answered >= 100
-    assert (stats.malformed, stats.foreign, stats.links_lost) == (0, 0, 0)
+    assert (stats.malformed, stats.foreign, stats.link_losses) == (0, 0, 0)
     assert stats.late <= stats.answered // 20  # the cell shares its core with the physics
     assert moved_mm == pytest.approx(-0.01 * stats.answered)
 
@@ -361,7 +366,7 @@ async def test_only_the_configured_robot_is_answered():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
         intruder.bind(("127.0.0.2", 0))
         intruder.setblocking(False)
-        async with RsiEndpoint(config(robot_host="127.0.0.1"), on_event=recorder) as endpoint:
+        async with recorder.attach(RsiEndpoint(config(robot_host="127.0.0.1"))) as endpoint:
             target = endpoint.local_address
             for ipoc in range(20):
                 intruder.sendto(intruder_rob(ipoc), target)
@@ -487,7 +492,7 @@ async def test_only_the_newest_of_queued_datagrams_is_answered():
 
 async def test_duplicates_garbage_and_oversize_datagrams_are_not_answered():
     recorder = Recorder()
-    async with RsiEndpoint(config(), on_event=recorder) as endpoint:
+    async with recorder.attach(RsiEndpoint(config())) as endpoint:
         robot = SimulatorRobot(endpoint.local_address)
         try:
             await robot.cycle()
@@ -518,7 +523,7 @@ async def test_garbage_from_the_robot_does_not_keep_the_link_up():
             await robot.cycle()
         finally:
             robot.close()
-    assert (lost.links_lost, lost.link_up, lost.packets, lost.malformed) == (1, False, 2, 50)
+    assert (lost.link_losses, lost.link_up, lost.received, lost.malformed) == (1, False, 2, 50)
     assert endpoint.stats().answered == 3
 
 
@@ -534,9 +539,9 @@ async def test_stale_copies_from_the_robot_do_not_keep_the_link_up():
             stats = endpoint.stats()
         finally:
             robot.close()
-    assert stats.links_lost >= 1  # after a loss, the next copy starts a run (and is answered)
-    assert stats.answered == 2 + stats.links_lost - (not stats.link_up)
-    assert stats.packets == 52
+    assert stats.link_losses >= 1  # after a loss, the next copy starts a run (and is answered)
+    assert stats.answered == 2 + stats.link_losses - (not stats.link_up)
+    assert stats.received == 52
     assert stats.stale == 52 - stats.answered
 
 
@@ -596,7 +601,7 @@ async def test_a_slow_command_is_counted_and_reported():
         return (0, 0, 0, 0, 0, 0)
 
     recorder = Recorder()
-    async with RsiEndpoint(config(reply_warn_ms=1.0), slow, on_event=recorder) as endpoint:
+    async with recorder.attach(RsiEndpoint(config(reply_warn_ms=1.0), slow)) as endpoint:
         robot = SimulatorRobot(endpoint.local_address)
         try:
             await robot.cycle()
@@ -614,7 +619,7 @@ async def test_a_late_duplicate_in_absolute_mode_is_stale_not_a_restart():
     # a copy of IPOC 5 arriving 30 ms (> 4 cycles) late once restarted the run: X jumped to 0
     ramp = lambda state: (min(0.5 * state.ipoc_number, 3.0), 0, 0, 0, 0, 0)  # noqa: E731
     recorder = Recorder()
-    async with RsiEndpoint(config(mode="absolute"), ramp, on_event=recorder) as endpoint:
+    async with recorder.attach(RsiEndpoint(config(mode="absolute"), ramp)) as endpoint:
         robot = SimulatorRobot(endpoint.local_address)
         try:
             for _ in range(10):
@@ -631,7 +636,7 @@ async def test_a_late_duplicate_in_absolute_mode_is_stale_not_a_restart():
     assert _x(after) == pytest.approx(3.0)
     assert endpoint.reference == reference
     stats = endpoint.stats()
-    assert (stats.stale, stats.links_lost, stats.answered) == (1, 0, 11)
+    assert (stats.stale, stats.link_losses, stats.answered) == (1, 0, 11)
     assert recorder.kinds().count(EventKind.LINK_UP) == 1
 
 
@@ -666,7 +671,7 @@ async def test_the_first_packet_after_a_silence_starts_a_run_before_the_watchdog
             await robot.cycle()
         finally:
             robot.close()
-    assert endpoint.stats().links_lost == 1
+    assert endpoint.stats().link_losses == 1
     assert endpoint.stats().stale == 0
 
 
@@ -674,7 +679,7 @@ async def test_a_genuine_rsi_restart_after_rsi_timeout_starts_a_new_run():
     recorder = Recorder()
     offset = lambda state: (1.0, 0, 0, 0, 0, 0)  # noqa: E731
     endpoint_config = config(mode="absolute", link_lost_s=0.3)
-    async with RsiEndpoint(endpoint_config, offset, on_event=recorder) as endpoint:
+    async with recorder.attach(RsiEndpoint(endpoint_config, offset)) as endpoint:
         port = endpoint.local_address[1]
         first = fake(port, 200, mode=CorrectionMode.ABSOLUTE, timeout=3,
                      faults=parse_send_faults("drop@30:5"))  # fmt: skip
@@ -705,10 +710,14 @@ async def test_close_twice_and_a_taken_port():
     port = endpoint.local_address[1]
     with pytest.raises(DeviceError, match=f"cannot listen on 127.0.0.1:{port}"):
         await RsiEndpoint(config(listen_port=port)).open()
+    with pytest.raises(DeviceError, match="opens once"):
+        await endpoint.open()  # a second open, while open
     await endpoint.close()
     await endpoint.close()
-    with pytest.raises(DeviceError, match="closed"):
+    with pytest.raises(DeviceError, match="opens once"):
         await endpoint.open()
+    with pytest.raises(DeviceError, match="robot: the driver is not open"):
+        RsiEndpoint(config()).local_address  # noqa: B018 - the property raises
     with pytest.raises(DeviceTimeoutError):
         async with RsiEndpoint(config()) as silent:
             await silent.wait_link_up(0.05)

@@ -46,13 +46,13 @@ def test_probe_json_lines_every_second_and_at_the_end(capsys):
     lines = [json.loads(line) for line in out.splitlines()]
     assert [line["final"] for line in lines] == [False, False, True]
     final = lines[-1]
-    assert final["packets"] >= 150
-    assert final["answered"] == final["packets"]
-    assert final["reply_latency_ms"]["p50_ms"] < 2.0
+    assert final["received"] >= 150
+    assert final["answered"] == final["received"]
+    assert final["latency_ms"]["p50_ms"] < 2.0
     assert final["foreign"] == 0
     # 83 Hz at 12 ms; a loaded 2-core machine can pause the fake's thread for a few cycles
     assert 40 <= lines[0]["rate_hz"] <= 90
-    assert final["packets"] <= 2.2 / 0.012 + 5
+    assert final["received"] <= 2.2 / 0.012 + 5
     assert f"listening on 127.0.0.1:{port}" in err
     assert status.fault is None
     assert status.commanded_pose == robot.config.start_pose  # held still
@@ -112,10 +112,11 @@ def test_the_line_for_the_readme():
     gap = Percentiles(1000, 0.004, 0.0043, 0.0046, 0.005)
     reply = Percentiles(1000, 0.00008, 0.00015, 0.0002, 0.0003)
     stats = RsiStats(
-        packets=2500, answered=2500, rate_hz=250.0, interarrival=gap, reply_latency=reply,
+        device="robot", link_up=True, received=2500, rate_hz=250.0, age_s=0.001, interval=gap,
+        latency=reply, link_losses=0, dropped_events=0, answered=2500,
         slow_replies=0, delay=0, late=0, foreign=3, malformed=0, stale=0, superseded=0,
         long_gaps=0, empty_frames=0, clamps=0, not_finite=0, command_errors=0, send_errors=0,
-        internal_errors=0, links_lost=0, link_up=True, age_s=0.001,
+        internal_errors=0,
     )  # fmt: skip
     assert format_line(stats, 10.0, final=True) == (
         "total  10.0 s: 2500 packets, 250.0 Hz | interarrival p50 4.00 ms, jitter 0.30 ms | "

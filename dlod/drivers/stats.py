@@ -6,10 +6,12 @@ per event beyond a fixed ring buffer, so drivers can update statistics inside a 
 
 from __future__ import annotations
 
+import enum
+import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -95,3 +97,45 @@ def age_s(stamp_s: float | None, now_s: float | None = None) -> float:
     if stamp_s is None:
         return float("inf")
     return (time.monotonic() if now_s is None else now_s) - stamp_s
+
+
+@dataclass(frozen=True, kw_only=True)
+class DeviceStats:
+    """What every driver's statistics have, under the same names; drivers add their own.
+
+    ``received`` counts values (robot packets, F/T samples, frames), ``rate_hz`` is their rate
+    over the last second, ``interval`` the time between consecutive ones, ``latency`` the
+    driver's own delay (each driver's docstring says from where to where), ``age_s`` that of
+    the newest value (infinite before the first).
+    """
+
+    device: str
+    link_up: bool
+    received: int
+    rate_hz: float
+    age_s: float
+    interval: Percentiles
+    latency: Percentiles
+    link_losses: int
+    dropped_events: int  # unread events the device let go (its queue was full)
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain values for JSON: durations in ms (``age_s`` as ``age_ms``, None when there is
+        none), percentiles as ``{name}_ms`` dicts, enums by value, tuples as lists."""
+        out: dict[str, object] = {}
+        for field in fields(self):
+            out.update(_plain(field.name, getattr(self, field.name)))
+        return out
+
+
+def _plain(name: str, value: object) -> dict[str, object]:
+    """One statistic as JSON-ready ``{key: value}``."""
+    if isinstance(value, Percentiles):
+        return {f"{name}_ms": value.as_ms()}
+    if isinstance(value, float) and name.endswith("_s"):
+        return {f"{name[:-2]}_ms": None if math.isinf(value) else round(value * 1e3, 3)}
+    if isinstance(value, enum.Enum):
+        return {name: value.value}
+    if isinstance(value, tuple):
+        return {name: list(value)}
+    return {name: value}

@@ -6,12 +6,14 @@ the capture thread, ``driver`` the asyncio stream, ``probe`` the ``dlod probe ca
 
 from dlod.drivers.camera.codec import SourceKind, SourceSpec, parse_source
 from dlod.drivers.camera.config import CameraConfig
-from dlod.drivers.camera.driver import Camera
-from dlod.drivers.camera.source import CameraStats, Frame, FrameSource, SourceState
+from dlod.drivers.camera.driver import Camera, CameraEvent, CameraEventKind, CameraStats
+from dlod.drivers.camera.source import Frame, FrameSource, SourceState
 
 __all__ = [
     "Camera",
     "CameraConfig",
+    "CameraEvent",
+    "CameraEventKind",
     "CameraStats",
     "Frame",
     "FrameSource",

@@ -1,7 +1,7 @@
 """Open a camera as the cell would and watch its frames: rate, drops, reconnects, frame age.
 
-Prints a line once a second and a summary at the end (``--json``: one JSON object a line, the
-last with ``"final": true``). ``--snapshot OUT.png`` writes the last frame seen. The source is
+Prints a line once a second and a summary at the end; output and exit codes as for every
+probe (:mod:`dlod.drivers.probe`). ``--snapshot OUT.png`` writes the last frame seen. The source is
 ``--source`` (device index, /dev path, URL or recording) or the ``[camera]`` section of
 ``--config CELL.toml``; ``--fourcc`` and the other format flags override either.
 """
@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -20,12 +18,12 @@ import cv2
 
 from dlod.config import load_section, validate
 from dlod.drivers.camera.config import CameraConfig
-from dlod.drivers.camera.driver import Camera
-from dlod.drivers.camera.source import CameraStats, Frame
+from dlod.drivers.camera.driver import Camera, CameraStats
+from dlod.drivers.camera.source import Frame
+from dlod.drivers.probe import ProbeOutput, Watched, check_seconds, ms, watch
 from dlod.errors import DeviceTimeoutError, LinkLostError, OutputError
 
 HELP = "bring-up: a camera's frame rate, drops, reconnects and frame age"
-REPORT_EVERY_S = 1.0
 _MIN_WAIT_S = 0.001  # never ask the driver for a frame with no time at all
 _OVERRIDES = {  # config field: (flag, type, metavar)
     "fourcc": ("--fourcc", str, "CODE"),
@@ -50,16 +48,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Watch the camera for ``--seconds``; 0 when frames came."""
+    """Watch the camera for ``--seconds``; 0 when frames came, 1 if none, 130 if interrupted."""
     config = _config(args)
-    seen, last, stats, elapsed_s = asyncio.run(_watch(config, args.seconds, args.json))
+    check_seconds(args.seconds)
+    out = ProbeOutput("camera", args.json)
+    watched, seen, last, stats = asyncio.run(_watch(config, args.seconds, out))
     snapshot = _write_snapshot(args.snapshot, last) if args.snapshot is not None else None
-    summary = _summary(config, elapsed_s, seen, stats, snapshot)
-    if args.json:
-        _print(json.dumps({"final": True, **summary}))
-    else:
-        _print(_summary_text(summary))
-    return 0 if seen else 1
+    summary = {
+        "source": config.source,
+        "seen": seen,
+        "mean_rate_hz": seen / watched.seconds if watched.seconds > 0 else 0.0,
+        "snapshot": snapshot,
+    }
+    text = _summary_text(watched.seconds, stats, summary)
+    out.report(watched.seconds, stats, text, final=True, summary=summary)
+    return out.exit_code(watched, came=bool(seen))
 
 
 def _config(args: argparse.Namespace) -> CameraConfig:
@@ -73,38 +76,39 @@ def _config(args: argparse.Namespace) -> CameraConfig:
 
 
 async def _watch(
-    config: CameraConfig, seconds: float, as_json: bool
-) -> tuple[int, Frame | None, CameraStats, float]:
+    config: CameraConfig, seconds: float, out: ProbeOutput
+) -> tuple[Watched, int, Frame | None, CameraStats]:
     """Take every frame for ``seconds`` (or until a recording ends), reporting once a second;
-    (seen, last, final stats, seconds watched)."""
+    (how it ended, frames seen, the last, the final stats)."""
     seen, last = 0, None
     async with Camera(config) as camera:
-        started_s = time.monotonic()
-        end_s, report_s = started_s + seconds, started_s + REPORT_EVERY_S
-        while (now_s := time.monotonic()) < end_s:
+
+        async def take(until_s: float) -> bool:
+            nonlocal seen, last
             try:
-                last = await camera.next_frame(max(_MIN_WAIT_S, min(report_s, end_s) - now_s))
-                seen += 1
+                last = await camera.next_frame(max(_MIN_WAIT_S, until_s - time.monotonic()))
             except DeviceTimeoutError:
-                pass
+                return True
             except LinkLostError:  # the recording ended
-                break
-            if time.monotonic() >= report_s:
-                _report(report_s - started_s, camera.stats(), as_json)
-                report_s += REPORT_EVERY_S
-        return seen, last, camera.stats(), time.monotonic() - started_s
+                return False
+            seen += 1
+            return True
+
+        def report(t_s: float) -> None:
+            stats = camera.stats()
+            out.report(t_s, stats, _line(t_s, stats))
+
+        watched = await watch(seconds, report, take)
+        return watched, seen, last, camera.stats()
 
 
-def _report(t_s: float, stats: CameraStats, as_json: bool) -> None:
+def _line(t_s: float, stats: CameraStats) -> str:
     """One line of the live view."""
-    if as_json:
-        _print(json.dumps({"t_s": round(t_s, 3), **stats.as_dict()}))
-        return
-    _print(
-        f"{t_s:5.1f} s  {stats.frames:6d} frames  {stats.rate_hz:5.1f} Hz  "
+    return (
+        f"{t_s:5.1f} s  {stats.received:6d} frames  {stats.rate_hz:5.1f} Hz  "
         f"dropped {stats.dropped}  reconnects {stats.reconnects}  "
-        f"age {_ms(stats.age_s)}  {stats.width_px}x{stats.height_px} {stats.fourcc}  "
-        f"{stats.state}"
+        f"age {ms(stats.age_s, 0)}  latency p50 {ms(stats.latency.p50_s)}  "
+        f"{stats.width_px}x{stats.height_px} {stats.fourcc}  {stats.state.value}"
     )
 
 
@@ -121,50 +125,24 @@ def _write_snapshot(path: Path, frame: Frame | None) -> str:
     return str(path)
 
 
-def _summary(
-    config: CameraConfig, seconds: float, seen: int, stats: CameraStats, snapshot: str | None
-) -> dict[str, Any]:
-    """The run's result, as the final JSON line; ``seconds``: how long it watched."""
-    return {
-        "source": config.source,
-        "seconds": seconds,
-        "seen": seen,
-        "mean_rate_hz": seen / seconds if seconds > 0 else 0.0,
-        "snapshot": snapshot,
-        **stats.as_dict(),
-    }
-
-
-def _summary_text(summary: dict[str, Any]) -> str:
+def _summary_text(seconds: float, stats: CameraStats, summary: dict[str, Any]) -> str:
     """The summary for people."""
-    interval = summary["interval"]
+    interval, latency = stats.interval, stats.latency
     lines = [
-        f"camera {summary['source']}: {summary['width_px']}x{summary['height_px']} "
-        f"{summary['fourcc'] or '?'}, {summary['source_fps_hz']:.1f} Hz reported, "
-        f"{summary['state']}",
-        f"frames    {summary['seen']} taken in {summary['seconds']:.1f} s "
-        f"({summary['mean_rate_hz']:.1f} Hz); {summary['frames']} captured, "
-        f"{summary['dropped']} dropped",
-        f"interval  p50 {interval['p50_ms']:.1f} ms  p99 {interval['p99_ms']:.1f} ms  "
-        f"max {interval['max_ms']:.1f} ms",
-        f"link      reconnects {summary['reconnects']}, open failures "
-        f"{summary['open_failures']}, read failures {summary['read_failures']}, stale "
-        f"{summary['stale_events']}",
-        f"newest    {_ms(summary['age_s'])} old",
+        f"camera {summary['source']}: {stats.width_px}x{stats.height_px} "
+        f"{stats.fourcc or '?'}, {stats.source_fps_hz:.1f} Hz reported, {stats.state.value}",
+        f"frames    {summary['seen']} taken in {seconds:.1f} s "
+        f"({summary['mean_rate_hz']:.1f} Hz); {stats.received} captured, "
+        f"{stats.dropped} dropped",
+        f"interval  p50 {ms(interval.p50_s)}  p99 {ms(interval.p99_s)}  max {ms(interval.max_s)}",
+        f"latency   capture to probe p50 {ms(latency.p50_s)}  p99 {ms(latency.p99_s)}  "
+        f"max {ms(latency.max_s)}",
+        f"link      reconnects {stats.reconnects}, open failures {stats.open_failures}, "
+        f"read failures {stats.read_failures}, stale {stats.link_losses}",
+        f"newest    {ms(stats.age_s, 0)} old",
     ]
-    if summary["last_error"]:
-        lines.append(f"last error  {summary['last_error']}")
+    if stats.last_error:
+        lines.append(f"last error  {stats.last_error}")
     if summary["snapshot"]:
         lines.append(f"snapshot  {summary['snapshot']}")
     return "\n".join(lines)
-
-
-def _ms(age_s: float | None) -> str:
-    """An age in milliseconds; "-" when there is none."""
-    return "-" if age_s is None or age_s == float("inf") else f"{age_s * 1000:.0f} ms"
-
-
-def _print(line: str) -> None:
-    """One line to stdout, flushed (the probe is watched live)."""
-    sys.stdout.write(line + "\n")
-    sys.stdout.flush()

@@ -19,7 +19,7 @@ import os
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -68,10 +68,10 @@ class SourceState(enum.Enum):
 
 
 @dataclass(frozen=True)
-class CameraStats:
-    """Live statistics of a camera; times in seconds, ``age_s`` infinite before any frame."""
+class SourceStats:
+    """What the capture thread counts; times in seconds, ``age_s`` infinite before any frame."""
 
-    state: str
+    state: SourceState
     frames: int  # captured since start
     rate_hz: float  # captured in the last second
     dropped: int  # captured but overwritten before the consumer took them
@@ -85,14 +85,6 @@ class CameraStats:
     fourcc: str  # as the source reports it; "" when it does not say
     source_fps_hz: float  # as the source reports it; 0 when it does not say
     last_error: str | None
-    stale_events: int = 0  # times the newest frame got older than max_frame_age_s (driver)
-
-    def as_dict(self) -> dict[str, Any]:
-        """For JSON: the interval in milliseconds, an infinite age as None."""
-        data = asdict(self)
-        data["interval"] = self.interval.as_ms()
-        data["age_s"] = self.age_s if self.age_s != float("inf") else None
-        return data
 
 
 class Capture(Protocol):
@@ -240,12 +232,17 @@ class FrameSource:
         frame = self._latest
         return age_s(None if frame is None else frame.capture_s, now_s)
 
-    def stats(self) -> CameraStats:
+    def counts(self) -> dict[str, int]:
+        """The failure and reconnect counters now (cheap: no percentiles)."""
+        with self._lock:
+            return dict(self._counts)
+
+    def stats(self) -> SourceStats:
         """A snapshot of the live statistics."""
         with self._lock:
             width, height, fourcc, fps = self._format
-            return CameraStats(
-                state=self._state.value,
+            return SourceStats(
+                state=self._state,
                 frames=self._rate.count,
                 rate_hz=self._rate.rate_hz(time.monotonic()),
                 age_s=self.age_s(),
@@ -376,12 +373,12 @@ class FrameSource:
         self._notify()
 
     def _failed(self, counter: str, message: str) -> None:
-        """Count and remember a failure; log the first of a series."""
+        """Count and remember a failure (the driver reports it as an event)."""
         with self._lock:
-            first = self._last_error is None or self._state is SourceState.STREAMING
             self._counts[counter] += 1
             self._last_error = message
-        (_logger.warning if first else _logger.debug)("%s: %s", self.name, message)
+        _logger.debug("%s: %s", self.name, message)
+        self._notify()
 
     def _set_state(self, state: SourceState) -> None:
         """Change state and wake the consumer."""

@@ -17,14 +17,15 @@ request in flight, reply timeout ``reply_timeout_s``; after a timeout the next r
 one more timeout for the late reply, which is counted and dropped, since the board's replies
 carry no tag) or stream (not ATI, opcode 0xA).
 
-What goes wrong is an :class:`FtEvent` in :meth:`FtDriver.next_event`, never an exception in a
-task: reply timeouts (:class:`~dlod.errors.DeviceTimeoutError`), a reading that lost a frame,
-critical status bits, saturation, requests the bus did not take (``bus.send(msg, timeout=0)``
-on the loop), frames that are not the protocol
-(:class:`~dlod.errors.ProtocolError`), link lost (:class:`~dlod.errors.LinkLostError`: silence
-for ``link_lost_s`` or a bus error; a bus the driver opened is reopened and the start-up
-repeated every ``reconnect_interval_s``) and link restored. :meth:`FtDriver.fresh` raises
-LinkLostError when the newest sample is older than ``stale_max_age_s``.
+What goes wrong is an :class:`FtEvent` (in :meth:`~dlod.drivers.base.Device.next_event`, to
+the event listeners and in the log), never an exception in a task: reply timeouts
+(:class:`~dlod.errors.DeviceTimeoutError`), a reading that lost a frame, critical status bits,
+saturation, requests the bus did not take (``bus.send(msg, timeout=0)`` on the loop), frames
+that are not the protocol (:class:`~dlod.errors.ProtocolError`), link lost
+(:class:`~dlod.errors.LinkLostError`: silence for ``link_lost_s`` or a bus error; a bus the
+driver opened is reopened and the start-up repeated every ``reconnect_interval_s``) and link
+restored. :meth:`~dlod.drivers.base.Device.fresh` raises LinkLostError when the newest sample
+is older than ``stale_max_age_s``.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from typing import Any, TypeVar
 import can
 import numpy as np
 
-from dlod.drivers.base import Device
+from dlod.drivers.base import Device, DeviceEvent
 from dlod.drivers.ft_sensor import codec
 from dlod.drivers.ft_sensor.codec import (
     DEVICE,
@@ -68,7 +69,7 @@ from dlod.drivers.ft_sensor.codec import (
     Wrench,
 )
 from dlod.drivers.ft_sensor.config import FilterConfig, FtConfig, GravityConfig
-from dlod.drivers.stats import LatencyStats, Percentiles, RateMeter, age_s
+from dlod.drivers.stats import DeviceStats, LatencyStats, RateMeter, age_s
 from dlod.errors import DeviceError, DeviceTimeoutError, LinkLostError, ProtocolError
 
 _log = logging.getLogger(__name__)
@@ -76,8 +77,6 @@ _T = TypeVar("_T")
 _R = TypeVar("_R", bound=Reply)
 NO_STATUS = Status(0)
 
-EVENT_QUEUE_SIZE = 1000
-"""Events kept for a reader that does not read; the oldest are dropped (and counted) beyond."""
 STOP_TIMEOUT_S = 1.0
 """Longest wait for the notifier's reader thread at close (it wakes every 0.1 s)."""
 RESET_SILENCE_S = 0.02
@@ -86,9 +85,6 @@ SERVER_CHECK_TIMEOUT_S = 1.0
 """Longest wait for a socketcand server to accept a connection before the bus is opened."""
 NOTIFIER_TIMEOUT_S = 0.05
 """How often a notifier thread looks at its stop flag."""
-LOG_INTERVAL_S = 1.0
-"""At most one log line per event kind in this interval; the next says how many it left out
-(the events themselves are all queued and counted)."""
 
 
 class FtEventKind(enum.Enum):
@@ -108,13 +104,10 @@ class FtEventKind(enum.Enum):
 
 
 @dataclass(frozen=True)
-class FtEvent:
-    """One event; ``error`` is set for every problem (not for LINK_RESTORED or a cleared status)."""
+class FtEvent(DeviceEvent):
+    """One event; ``error`` is set for every problem (not for LINK_RESTORED or a cleared status),
+    ``status`` is the status word of a STATUS event."""
 
-    kind: FtEventKind
-    stamp_s: float  # time.monotonic()
-    message: str
-    error: DeviceError | None = None
     status: Status = NO_STATUS
 
 
@@ -162,15 +155,15 @@ class FtDeviceInfo:
     matrix: tuple[MatrixRow, ...]
 
 
-@dataclass(frozen=True)
-class FtStats:
-    """Live statistics; times in seconds, ``age_s`` infinite before the first sample."""
+@dataclass(frozen=True, kw_only=True)
+class FtStats(DeviceStats):
+    """Live statistics; times in seconds, ``age_s`` infinite before the first sample.
 
-    samples: int
-    rate_hz: float
-    age_s: float
-    latency: Percentiles  # poll mode: request sent -> sample available
-    interval: Percentiles  # between consecutive samples
+    ``received``: samples; ``interval``: between consecutive samples; ``latency``: poll mode,
+    request sent to sample available; stream mode, the interface's stamp of the frame to the
+    sample on the loop (wall clock: meaningful when the interface stamps on this machine).
+    """
+
     requests: int
     timeouts: int
     incomplete: int
@@ -179,40 +172,17 @@ class FtStats:
     saturated_samples: int
     saturations_per_gauge: tuple[int, ...]
     jumps: int
-    link_losses: int
     reconnects: int
-    dropped_events: int
     status: Status
-    link_up: bool
-    send_failures: int = 0  # requests the bus did not take (SEND_FAILED events)
-    internal_errors: int = 0  # the driver's own failures (INTERNAL events)
-    late_replies: int = 0  # poll mode: readings after their request timed out (dropped)
+    send_failures: int  # requests the bus did not take (SEND_FAILED events)
+    internal_errors: int  # the driver's own failures (INTERNAL events)
+    late_replies: int  # poll mode: readings after their request timed out (dropped)
 
     def as_dict(self) -> dict[str, object]:
-        """A JSON-friendly dict (latencies in ms)."""
-        return {
-            "samples": self.samples,
-            "rate_hz": self.rate_hz,
-            "age_ms": self.age_s * 1e3 if math.isfinite(self.age_s) else None,
-            "latency": self.latency.as_ms(),
-            "interval": self.interval.as_ms(),
-            "requests": self.requests,
-            "timeouts": self.timeouts,
-            "incomplete": self.incomplete,
-            "protocol_errors": self.protocol_errors,
-            "status_changes": self.status_changes,
-            "saturated_samples": self.saturated_samples,
-            "saturations_per_gauge": list(self.saturations_per_gauge),
-            "jumps": self.jumps,
-            "link_losses": self.link_losses,
-            "reconnects": self.reconnects,
-            "dropped_events": self.dropped_events,
+        """As :meth:`DeviceStats.as_dict`, with the status word's flags by name."""
+        return super().as_dict() | {
             "status": int(self.status),
             "status_flags": status_names(self.status),
-            "link_up": self.link_up,
-            "send_failures": self.send_failures,
-            "internal_errors": self.internal_errors,
-            "late_replies": self.late_replies,
         }
 
 
@@ -350,7 +320,7 @@ _REQUEST_OF: dict[type[Reply], int] = {
 }
 
 
-class FtDriver(Device):
+class FtDriver(Device[FtSample]):
     """The F/T sensor of the cell over python-can; an async context manager.
 
     :param config: the ``[ft]`` section.
@@ -359,14 +329,13 @@ class FtDriver(Device):
     """
 
     def __init__(self, config: FtConfig, *, bus: can.BusABC | None = None) -> None:
+        super().__init__(DEVICE, _log)
         self.config = config
         self._given_bus = bus
         self._bus: can.BusABC | None = bus
         self._notifier: can.Notifier | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._task: asyncio.Task[None] | None = None
-        self._closed = False
-        self._started = False
         self.info: FtDeviceInfo | None = None
         self._calibration: Calibration | None = None
         self._assembler = GaugeAssembler()
@@ -377,9 +346,6 @@ class FtDriver(Device):
         self._sample_waiters: list[asyncio.Future[FtSample]] = []
         self._collectors: list[list[FtSample]] = []
         self._callbacks: list[Callable[[FtSample], None]] = []
-        self._events: asyncio.Queue[FtEvent] = asyncio.Queue(EVENT_QUEUE_SIZE)
-        self._logged_s: dict[FtEventKind, float] = {}  # when an event of the kind was logged
-        self._not_logged: dict[FtEventKind, int] = {}  # events of the kind left out since
         self._bias = np.zeros(6)
         self._gravity_s = np.asarray(
             config.gravity.gravity_s_m_s2 if config.gravity else (0.0, 0.0, -9.81),
@@ -406,7 +372,6 @@ class FtDriver(Device):
             "jumps": 0,
             "link_losses": 0,
             "reconnects": 0,
-            "dropped_events": 0,
             "incomplete": 0,
             "send_failures": 0,
             "internal_errors": 0,
@@ -423,24 +388,17 @@ class FtDriver(Device):
         :raises ~dlod.errors.DeviceError: the bus does not open, or the calibration echo or the
             unit codes are wrong.
         """
-        if self._started:
-            raise RuntimeError("an FtDriver opens once")
-        self._started = True
-        self._loop = asyncio.get_running_loop()
-        try:
-            await self._connect()
-            self._task = asyncio.create_task(self._run(), name="ft: poll/stream supervisor")
-            if self.config.tare_on_start:
-                await self.tare()
-        except BaseException:
-            await self.close()
-            raise
+        await super().open()
 
-    async def close(self) -> None:
-        """Stop polling or streaming and release the bus; safe to call twice."""
-        if self._closed:
-            return
-        self._closed = True
+    async def _open(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        await self._connect()
+        self._task = asyncio.create_task(self._run(), name="ft: poll/stream supervisor")
+        if self.config.tare_on_start:
+            await self.tare()
+
+    async def _close(self) -> None:
+        """Stop polling or streaming and release the bus."""
         task, self._task = self._task, None
         while task is not None and not task.done():
             task.cancel()  # again if 3.11's wait_for swallowed it (a reply came at that moment)
@@ -454,27 +412,16 @@ class FtDriver(Device):
                 future.exception()  # retrieved: nobody may be waiting
         self._sample_waiters.clear()
         self._waiters.clear()
-        self._log_left_out()
 
     # Samples
 
     @property
-    def latest(self) -> FtSample | None:
-        """The newest sample, however old (None before the first)."""
-        return self._latest
+    def max_age_s(self) -> float:
+        """A sample older than ``stale_max_age_s`` is stale."""
+        return self.config.stale_max_age_s
 
-    def fresh(self, max_age_s: float | None = None) -> FtSample:
-        """The newest sample if it is at most ``max_age_s`` old (default ``stale_max_age_s``).
-
-        :raises ~dlod.errors.LinkLostError: no sample, or the newest is older (``silence_s``).
-        """
-        limit_s = self.config.stale_max_age_s if max_age_s is None else max_age_s
-        age = age_s(self._latest.stamp_s if self._latest else None)
-        if self._latest is None or age > limit_s:
-            raise LinkLostError(
-                DEVICE, f"newest sample is {age * 1e3:.0f} ms old (limit {limit_s * 1e3:.0f})", age
-            )
-        return self._latest
+    def _newest(self) -> tuple[FtSample, float] | None:
+        return None if self._latest is None else (self._latest, self._latest.stamp_s)
 
     async def next_sample(self, timeout_s: float | None = None) -> FtSample:
         """The next sample to arrive.
@@ -567,29 +514,19 @@ class FtDriver(Device):
 
     # Events and statistics
 
-    async def next_event(self, timeout_s: float | None = None) -> FtEvent:
-        """The oldest event not yet read.
-
-        :raises TimeoutError: none within ``timeout_s``.
-        """
-        return await asyncio.wait_for(self._events.get(), timeout_s)
-
-    def pending_events(self) -> list[FtEvent]:
-        """Every event not yet read, oldest first."""
-        events = []
-        while not self._events.empty():
-            events.append(self._events.get_nowait())
-        return events
-
     def stats(self) -> FtStats:
         """The statistics now."""
         c = self._counts
         return FtStats(
-            samples=self._rate.count,
+            device=self.name,
+            link_up=self._link_up and self.is_open,
+            received=self._rate.count,
             rate_hz=self._rate.rate_hz(),
             age_s=age_s(self._latest.stamp_s if self._latest else None),
-            latency=self._latency.summary(),
             interval=self._interval.summary(),
+            latency=self._latency.summary(),
+            link_losses=c["link_losses"],
+            dropped_events=self._dropped_events,
             requests=c["requests"],
             timeouts=c["timeouts"],
             incomplete=c["incomplete"],
@@ -598,11 +535,8 @@ class FtDriver(Device):
             saturated_samples=c["saturated_samples"],
             saturations_per_gauge=tuple(self._per_gauge),
             jumps=c["jumps"],
-            link_losses=c["link_losses"],
             reconnects=c["reconnects"],
-            dropped_events=c["dropped_events"],
             status=self._status,
-            link_up=self._link_up,
             send_failures=c["send_failures"],
             internal_errors=c["internal_errors"],
             late_replies=c["late_replies"],
@@ -839,28 +773,9 @@ class FtDriver(Device):
         message: str,
         error: DeviceError | None = None,
         status: Status = NO_STATUS,
-        exc_info: BaseException | None = None,
     ) -> None:
-        """Queue an event (the oldest goes when nobody reads them); log it, rate-limited."""
-        now_s = time.monotonic()
-        if self._events.full():
-            self._events.get_nowait()
-            self._counts["dropped_events"] += 1
-        self._events.put_nowait(FtEvent(kind, now_s, message, error, status))
-        if now_s - self._logged_s.get(kind, -math.inf) < LOG_INTERVAL_S:
-            self._not_logged[kind] = self._not_logged.get(kind, 0) + 1
-            return
-        self._logged_s[kind] = now_s
-        left_out = self._not_logged.pop(kind, 0)
-        more = f" ({left_out} more not logged)" if left_out else ""
-        level = logging.WARNING if error else logging.INFO
-        _log.log(level, "ft %s: %s%s", kind.value, message, more, exc_info=exc_info)
-
-    def _log_left_out(self) -> None:
-        """Log how many events of each kind the rate limit left out since their last line."""
-        for kind, left_out in self._not_logged.items():
-            _log.info("ft %s: %d more not logged", kind.value, left_out)
-        self._not_logged.clear()
+        """Record an event (the base class keeps, hands on and logs it)."""
+        self._emit(FtEvent(DEVICE, kind, message, time.monotonic(), error, status))
 
     # Frames in (on the event loop)
 
@@ -933,6 +848,8 @@ class FtDriver(Device):
         if self.config.mode == "poll" and (self._reading is None or self._reading.done()):
             self._late_reply(stamp_s)
             return
+        if self.config.mode == "stream" and bus_timestamp_s > 0.0:
+            self._latency.add(max(0.0, time.time() - bus_timestamp_s))
         raw = calibration.wrench(reading.gauges)
         tared = raw - self._bias - self._gravity
         filtered = self._filter.step(tared, stamp_s)
@@ -1025,7 +942,8 @@ class FtDriver(Device):
         """Count and report the driver's own failure (with its traceback in the log)."""
         self._counts["internal_errors"] += 1
         failure = DeviceError(DEVICE, f"internal error {doing}: {error!r}")
-        self._event(FtEventKind.INTERNAL, str(failure), failure, exc_info=error)
+        _log.error("ft: %s", failure, exc_info=error)
+        self._event(FtEventKind.INTERNAL, str(failure), failure)
 
     def _on_bus_error(self, error: Exception) -> None:
         """The notifier's reader met an error: the link is gone (seen by the next check)."""
@@ -1034,7 +952,7 @@ class FtDriver(Device):
     def _running_loop(self) -> asyncio.AbstractEventLoop:
         """The loop the driver started on."""
         if self._loop is None:
-            raise RuntimeError("FtDriver is not open")
+            raise self._not_open()
         return self._loop
 
 

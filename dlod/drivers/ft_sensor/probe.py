@@ -1,14 +1,12 @@
 """Open the F/T sensor as the cell would and watch it: rate, latency, per-axis mean and noise
 sigma of the tared wrench, status bits, sample age, timeouts and link events. Prints a line a
-second and a summary at the end (one JSON document with --json)."""
+second and a summary at the end; output and exit codes as for every probe
+(:mod:`dlod.drivers.probe`)."""
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import json
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +21,7 @@ from dlod.drivers.ft_sensor.driver import (
     FtStats,
     status_names,
 )
+from dlod.drivers.probe import ProbeOutput, Watched, check_seconds, ms, watch
 from dlod.errors import ConfigError
 
 HELP = "bring-up of the CAN force/torque sensor: rate, noise, status, age, timeouts"
@@ -45,18 +44,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--stream", type=int, metavar="MS", help="stream every MS milliseconds (not ATI)"
     )
     parser.add_argument("--tare", action="store_true", help="tare before watching")
-    parser.add_argument("--json", action="store_true", help="print one JSON summary at the end")
+    parser.add_argument("--json", action="store_true", help="one JSON object per line")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Watch the sensor; 0 when samples came and the link is up at the end, else 1."""
+    """Watch the sensor; 0 when samples came and the link is up at the end, 1 if not, 130 if
+    interrupted."""
     config = probe_config(args)
-    summary = asyncio.run(_watch(config, args))
-    if args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
-    else:
-        sys.stdout.write(_format_summary(summary))
-    return 0 if summary["stats"]["samples"] and summary["stats"]["link_up"] else 1
+    check_seconds(args.seconds)
+    out = ProbeOutput("ft", args.json)
+    watched, stats, summary = asyncio.run(_watch(config, args, out))
+    out.report(
+        watched.seconds,
+        stats,
+        _format_summary(watched.seconds, stats, summary),
+        final=True,
+        summary=summary,
+    )
+    return out.exit_code(watched, came=bool(stats.received and stats.link_up))
 
 
 def parse_bus(spec: str, bitrate: int | None = None) -> BusConfig:
@@ -105,8 +110,10 @@ def probe_config(args: argparse.Namespace) -> FtConfig:
     return FtConfig.model_validate({**config.model_dump(), **changes})
 
 
-async def _watch(config: FtConfig, args: argparse.Namespace) -> dict[str, Any]:
-    """Run the driver for --seconds; the summary as a dict."""
+async def _watch(
+    config: FtConfig, args: argparse.Namespace, out: ProbeOutput
+) -> tuple[Watched, FtStats, dict[str, Any]]:
+    """Run the driver for --seconds, reporting each second; the final stats and summary."""
     wrenches: list[np.ndarray] = []
 
     def keep(sample: FtSample) -> None:
@@ -116,31 +123,29 @@ async def _watch(config: FtConfig, args: argparse.Namespace) -> dict[str, Any]:
         if args.tare:
             await ft.tare()
         ft.add_callback(keep)
-        started = time.monotonic()
-        first = ft.stats().samples
-        end = started + args.seconds
-        while (now := time.monotonic()) < end:
-            await asyncio.sleep(min(1.0, end - now))
-            if not args.json:
-                sys.stdout.write(_format_line(time.monotonic() - started, ft.stats()) + "\n")
-                sys.stdout.flush()
-        elapsed = time.monotonic() - started
+        first = ft.stats().received
+
+        def report(t_s: float) -> None:
+            stats = ft.stats()
+            out.report(t_s, stats, _format_line(t_s, stats))
+
+        watched = await watch(args.seconds, report)
         stats = ft.stats()
         events = ft.pending_events()
         info = ft.info
     counts: dict[str, int] = {}
     for event in events:
         counts[event.kind.value] = counts.get(event.kind.value, 0) + 1
-    return {
-        "device": _device(info),
+    elapsed = watched.seconds
+    summary = {
+        "sensor": _device(info),
         "config": {"mode": config.mode, "bus": config.bus.kwargs()},
-        "seconds": elapsed,
-        "achieved_rate_hz": (stats.samples - first) / elapsed if elapsed > 0 else 0.0,
+        "achieved_rate_hz": (stats.received - first) / elapsed if elapsed > 0 else 0.0,
         "axes": _axes(wrenches, tared=bool(args.tare or config.tare_on_start)),
-        "stats": stats.as_dict(),
         "events": counts,
         "last_events": [f"{e.kind.value}: {e.message}" for e in events[-5:]],
     }
+    return watched, stats, summary
 
 
 def _device(info: FtDeviceInfo | None) -> dict[str, Any] | None:
@@ -172,32 +177,30 @@ def _axes(wrenches: list[np.ndarray], *, tared: bool) -> dict[str, Any]:
 def _format_line(t_s: float, stats: FtStats) -> str:
     """One status line."""
     latency = stats.latency.as_ms()
-    age = f"{stats.age_s * 1e3:.1f} ms" if stats.age_s != float("inf") else "-"
     flags = ",".join(status_names(stats.status)) or "ok"
     return (
-        f"t={t_s:4.1f}s samples={stats.samples} rate={stats.rate_hz:.0f} Hz "
+        f"t={t_s:4.1f}s samples={stats.received} rate={stats.rate_hz:.0f} Hz "
         f"latency p50={latency['p50_ms']:.2f} p99={latency['p99_ms']:.2f} "
-        f"max={latency['max_ms']:.2f} ms age={age} timeouts={stats.timeouts} "
+        f"max={latency['max_ms']:.2f} ms age={ms(stats.age_s)} timeouts={stats.timeouts} "
         f"incomplete={stats.incomplete} status={flags} link={'up' if stats.link_up else 'LOST'}"
     )
 
 
-def _format_summary(summary: dict[str, Any]) -> str:
+def _format_summary(seconds: float, stats: FtStats, summary: dict[str, Any]) -> str:
     """The end-of-run summary as text."""
     lines = []
-    device = summary["device"]
+    device = summary["sensor"]
     if device:
         lines.append(
             f"sensor {device['serial_number']} firmware {device['firmware']} "
             f"slot {device['calibration_slot']} CpF {device['counts_per_force']} "
             f"CpT {device['counts_per_torque']}"
         )
-    stats = summary["stats"]
     lines.append(
-        f"{stats['samples']} samples in {summary['seconds']:.1f} s: "
-        f"{summary['achieved_rate_hz']:.1f} Hz; timeouts {stats['timeouts']}, incomplete "
-        f"{stats['incomplete']}, protocol errors {stats['protocol_errors']}, saturated "
-        f"{stats['saturated_samples']}, jumps {stats['jumps']}, link losses {stats['link_losses']}"
+        f"total {seconds:.1f} s: {stats.received} samples, {summary['achieved_rate_hz']:.1f} Hz; "
+        f"timeouts {stats.timeouts}, incomplete {stats.incomplete}, protocol errors "
+        f"{stats.protocol_errors}, saturated {stats.saturated_samples}, jumps {stats.jumps}, "
+        f"link losses {stats.link_losses}"
     )
     axes = summary["axes"]
     kind = "tared" if axes["tared"] else "raw (not tared)"
@@ -207,9 +210,9 @@ def _format_summary(summary: dict[str, Any]) -> str:
         for axis in AXES
         if axis in axes["mean"]
     )
-    flags = ", ".join(stats["status_flags"]) or "none"
+    flags = ", ".join(status_names(stats.status)) or "none"
     lines.append(
-        f"status {stats['status']:#06x} ({flags}); link {'up' if stats['link_up'] else 'LOST'}"
+        f"status {int(stats.status):#06x} ({flags}); link {'up' if stats.link_up else 'LOST'}"
     )
     lines.extend(f"event {text}" for text in summary["last_events"])
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines)

@@ -5,7 +5,7 @@
     async with RsiEndpoint(config, command) as robot:
         await robot.wait_link_up(timeout_s=5.0)
         ...
-        robot.check()  # raises LinkLostError once the robot has gone silent
+        state = robot.fresh()  # the newest <Rob>; LinkLostError once the robot went silent
 
 **Timing.** The robot's packets are the robot's clock: each ``<Rob>`` is answered inside
 ``datagram_received``, with no await, from ``command(state)``, a callable of the control layer
@@ -38,9 +38,10 @@ dropped and counted.
 **Supervision.** Inter-arrival times, receive-to-send latency, growth of ``Delay D`` (late
 answers the robot counted), link lost after ``link_lost_s`` of silence (only a well-formed, new
 ``<Rob>`` from the robot breaks a silence: garbage and stale copies do not), an explicit
-:meth:`RsiEndpoint.stop` (``Stop`` = 1 when a stop tag is configured). Events go to
-``on_event``, to :attr:`RsiEndpoint.events` and to the log (at most one line per kind and
-second); counters and percentiles come from :meth:`RsiEndpoint.stats`.
+:meth:`RsiEndpoint.stop` (``Stop`` = 1 when a stop tag is configured). Events go to the
+listeners, to the queue of :meth:`~dlod.drivers.base.Device.next_event` and to the log (at
+most one line per kind and second, see :mod:`dlod.drivers.base`); counters and percentiles come
+from :meth:`RsiEndpoint.stats`.
 """
 
 from __future__ import annotations
@@ -54,16 +55,21 @@ import logging
 import math
 import socket
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from dlod.drivers.base import Device
+from dlod.drivers.base import EVENTS_KEPT, Device, DeviceEvent
 from dlod.drivers.kuka_rsi.codec import DEVICE, RobState, SenFormat, Values6, parse_rob
 from dlod.drivers.kuka_rsi.config import RsiConfig, Triple
-from dlod.drivers.stats import LatencyStats, Percentiles, RateMeter, age_s
-from dlod.errors import DeviceError, DeviceTimeoutError, LinkLostError, ProtocolError
+from dlod.drivers.stats import DeviceStats, LatencyStats, RateMeter, age_s
+from dlod.errors import (
+    DeviceError,
+    DeviceTimeoutError,
+    LinkLostError,
+    ProtocolError,
+    SafetyLimitError,
+)
 
 logger = logging.getLogger("dlod.robot")
 
@@ -71,8 +77,6 @@ MotionCommand = Callable[[RobState], Sequence[float] | None]
 """``command(state) -> correction``: six values (mm/deg, or deg per axis), or None if stalled.
 
 Relative mode: this cycle's increment. Absolute mode: the offset from the reference."""
-
-EventCallback = Callable[["RsiEvent"], None]
 
 Address = tuple[str, int]
 
@@ -84,12 +88,6 @@ MAX_DRAIN = 64
 
 LONG_GAP_CYCLES = 1.5
 """An inter-arrival time above this many cycles means robot packets were lost or late."""
-
-EVENTS_KEPT = 256
-"""Events kept in :attr:`RsiEndpoint.events`, newest last."""
-
-LOG_INTERVAL_S = 1.0
-"""At most one log line per event kind in this interval (events are never dropped)."""
 
 CLAMP_TOLERANCE = 1e-9
 """Changes smaller than this (mm or deg) are rounding, not a clamp."""
@@ -116,28 +114,27 @@ class EventKind(enum.Enum):
     STOP = "stop"  # stop() was asked (Stop = 1, hold still) or resume() undid it
 
 
-_QUIET = {EventKind.LINK_UP: logging.INFO, EventKind.STOP: logging.INFO}
+_NOT_A_PROBLEM = {EventKind.LINK_UP, EventKind.STOP}
+_SAFETY = {EventKind.CLAMPED, EventKind.NOT_FINITE}
 
 
 @dataclass(frozen=True)
-class RsiEvent:
-    """One event of the endpoint."""
+class RsiEvent(DeviceEvent):
+    """One event of the endpoint; ``ipoc``: the packet it concerns, if any."""
 
-    kind: EventKind
-    message: str
-    time_s: float  # time.monotonic()
-    ipoc: str | None = None  # the packet it concerns, if any
+    ipoc: str | None = None
 
 
-@dataclass(frozen=True)
-class RsiStats:
-    """Live statistics of the endpoint; times in seconds."""
+@dataclass(frozen=True, kw_only=True)
+class RsiStats(DeviceStats):
+    """Live statistics of the endpoint; times in seconds.
 
-    packets: int  # well-formed <Rob> from the robot (stale ones included; malformed not)
+    ``received``: well-formed ``<Rob>`` from the robot (stale ones included; malformed not);
+    ``rate_hz``: replies in the last second; ``interval``: between answered packets;
+    ``latency``: receive to send, in process.
+    """
+
     answered: int  # replies sent
-    rate_hz: float  # replies in the last second
-    interarrival: Percentiles  # between answered packets
-    reply_latency: Percentiles  # receive to send, in process
     slow_replies: int  # replies slower than reply_warn_ms
     delay: int | None  # the robot's last Delay D
     late: int  # growth of Delay D: late answers the robot counted
@@ -152,21 +149,6 @@ class RsiStats:
     command_errors: int  # commands that raised or did not return six numbers
     send_errors: int  # sendto failures reported by the OS
     internal_errors: int  # datagrams whose handling raised (a bug; logged with a traceback)
-    links_lost: int  # times the link was declared lost
-    link_up: bool
-    age_s: float  # of the newest accepted robot packet (not stale); inf before the first
-
-    def as_dict(self) -> dict[str, object]:
-        """The statistics as plain values (milliseconds for times), for JSON."""
-        out: dict[str, object] = {}
-        for name, value in self.__dict__.items():
-            if isinstance(value, Percentiles):
-                out[f"{name}_ms"] = value.as_ms()
-            elif name == "age_s":
-                out["age_ms"] = None if math.isinf(value) else round(value * 1e3, 3)
-            else:
-                out[name] = value
-        return out
 
 
 class Corrector:
@@ -364,26 +346,21 @@ class _Protocol(asyncio.DatagramProtocol):
             self.closed.set_result(None)
 
 
-class RsiEndpoint(Device):
+class RsiEndpoint(Device[RobState]):
     """The PC side of RSI Ethernet XML on one UDP port; an async context manager.
+
+    Its value (:meth:`fresh`, :attr:`latest`) is the newest accepted ``<Rob>``; event
+    listeners are called inside the packet handler: keep them short (put it on a queue).
 
     :param config: the ``[robot]`` section.
     :param command: the motion command (see :data:`MotionCommand`); None holds still.
-    :param on_event: called with each :class:`RsiEvent`, inside the packet handler: keep it
-        short (put it on a queue).
     :raises ~dlod.errors.DeviceError: from :meth:`open` if the address cannot be bound.
     """
 
-    def __init__(
-        self,
-        config: RsiConfig,
-        command: MotionCommand | None = None,
-        on_event: EventCallback | None = None,
-    ) -> None:
+    def __init__(self, config: RsiConfig, command: MotionCommand | None = None) -> None:
+        super().__init__(DEVICE, logger)
         self.config = config
         self.command = command
-        self.events: deque[RsiEvent] = deque(maxlen=EVENTS_KEPT)
-        self._on_event = on_event
         self._format: SenFormat = config.sen_format()
         self._corrector = Corrector(config)
         self._robot_host = _normal_host(config.robot_host)
@@ -394,10 +371,10 @@ class RsiEndpoint(Device):
         self._protocol: _Protocol | None = None
         self._watchdog: asyncio.Task[None] | None = None
         self._link_up = asyncio.Event()
-        self._closed = False
-        self._logged_s: dict[EventKind, float] = {}
+        self._answering = True  # until close() has had its last word
         self._foreign_seen: set[tuple[str, int]] = set()
         self._last_rx_s: float | None = None
+        self._newest_state: RobState | None = None
         self._peer: tuple[str, int] | None = None
         self._last_ipoc: int | None = None
         self._last_answer_rx_s = -math.inf
@@ -407,17 +384,13 @@ class RsiEndpoint(Device):
         self._packets = self._answered = self._slow = self._late = self._foreign = 0
         self._malformed = self._stale = self._superseded = self._empty = self._clamps = 0
         self._long_gaps = self._internal_errors = 0
-        self._not_finite = self._command_errors = self._send_errors = self._links_lost = 0
+        self._not_finite = self._command_errors = self._send_errors = self._link_losses = 0
         self._delay: int | None = None
 
     # -- public API ---------------------------------------------------------------------------
 
-    async def open(self) -> None:
+    async def _open(self) -> None:
         """Bind the socket and start the link watchdog."""
-        if self._closed:
-            raise DeviceError(DEVICE, "the endpoint is closed")
-        if self._transport is not None:
-            return
         loop = asyncio.get_running_loop()
         self._sock = self._bind()
         try:
@@ -434,13 +407,12 @@ class RsiEndpoint(Device):
         self._watchdog = asyncio.create_task(self._watch(), name=f"rsi watchdog {host}:{port}")
         logger.info("robot: RSI endpoint listening on %s:%d", host, port)
 
-    async def close(self) -> None:
-        """Stop answering, release the socket, end the watchdog; safe to call twice."""
-        if self._closed:
-            return
+    async def _close(self) -> None:
+        """Answer once more with Stop (when configured), then stop answering, release the
+        socket and end the watchdog."""
         if self.config.send_stop_on_close and self.config.stop_tag is not None and self.link_up:
             await self._last_word()
-        self._closed = True
+        self._answering = False
         if self._watchdog is not None:
             self._watchdog.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -457,7 +429,7 @@ class RsiEndpoint(Device):
     def local_address(self) -> tuple[str, int]:
         """Where the endpoint listens (the bound port when 0 was asked); kept after close."""
         if self._address is None:
-            raise DeviceError(DEVICE, "the endpoint is not open")
+            raise self._not_open()
         return self._address
 
     @property
@@ -490,14 +462,10 @@ class RsiEndpoint(Device):
         except TimeoutError:
             raise DeviceTimeoutError(DEVICE, "a first <Rob> packet", timeout_s) from None
 
-    def check(self) -> None:
-        """Raise if the link was up and has been lost since.
-
-        :raises ~dlod.errors.LinkLostError: with the silence that declared it.
-        """
-        if self._links_lost and not self.link_up:
-            silence = age_s(self._last_rx_s)
-            raise LinkLostError(DEVICE, f"no <Rob> for {silence:.3f} s", silence_s=silence)
+    @property
+    def max_age_s(self) -> float:
+        """The robot counts as silent after ``link_lost_s``."""
+        return self.config.link_lost_s
 
     def stop(self) -> None:
         """End the correction: every later reply holds still and carries ``Stop`` = 1.
@@ -507,22 +475,27 @@ class RsiEndpoint(Device):
         """
         if not self._corrector.stopped:
             self._corrector.stopped = True
-            self._emit(EventKind.STOP, "stop asked: holding still, Stop = 1", None)
+            self._event(EventKind.STOP, "stop asked: holding still, Stop = 1")
 
     def resume(self) -> None:
         """Undo :meth:`stop`: replies follow the motion command again (``Stop`` = 0)."""
         if self._corrector.stopped:
             self._corrector.stopped = False
-            self._emit(EventKind.STOP, "resumed: following the command, Stop = 0", None)
+            self._event(EventKind.STOP, "resumed: following the command, Stop = 0")
 
     def stats(self) -> RsiStats:
         """A snapshot of the live statistics."""
         return RsiStats(
-            packets=self._packets,
-            answered=self._answered,
+            device=self.name,
+            link_up=self.link_up,
+            received=self._packets,
             rate_hz=self._rate.rate_hz(),
-            interarrival=self._interarrival.summary(),
-            reply_latency=self._latency.summary(),
+            age_s=age_s(self._last_rx_s),
+            interval=self._interarrival.summary(),
+            latency=self._latency.summary(),
+            link_losses=self._link_losses,
+            dropped_events=self._dropped_events,
+            answered=self._answered,
             slow_replies=self._slow,
             delay=self._delay,
             late=self._late,
@@ -537,9 +510,6 @@ class RsiEndpoint(Device):
             command_errors=self._command_errors,
             send_errors=self._send_errors,
             internal_errors=self._internal_errors,
-            links_lost=self._links_lost,
-            link_up=self.link_up,
-            age_s=age_s(self._last_rx_s),
         )
 
     # -- the packet path (no await from here on) ----------------------------------------------
@@ -560,7 +530,7 @@ class RsiEndpoint(Device):
                 if state.ipoc_number <= newest[0].ipoc_number:
                     continue
             newest = (state, source)
-        if newest is not None and not self._closed:
+        if newest is not None and self._answering:
             self._answer(newest[0], newest[1], rx_s)
 
     def _with_queued(self, data: bytes, addr: Address) -> list[tuple[bytes, Address]]:
@@ -583,7 +553,7 @@ class RsiEndpoint(Device):
             state = parse_rob(data)
         except ProtocolError as error:
             self._malformed += 1  # not a packet: neither counted as one nor keeping the link up
-            self._emit(EventKind.MALFORMED, str(error), None)
+            self._event(EventKind.MALFORMED, str(error), error=error)
             return None
         self._packets += 1
         last = self._last_ipoc
@@ -594,6 +564,7 @@ class RsiEndpoint(Device):
             self._stale += 1
             return None
         self._last_rx_s = time.monotonic()  # only accepted packets keep the link up
+        self._newest_state = state
         return state
 
     def _from_robot(self, source: tuple[str, int]) -> bool:
@@ -614,14 +585,14 @@ class RsiEndpoint(Device):
             self._foreign += 1
             if source not in self._foreign_seen and len(self._foreign_seen) < EVENTS_KEPT:
                 self._foreign_seen.add(source)
-                self._emit(EventKind.FOREIGN, f"dropped datagrams from {source[0]}:{source[1]}")
+                self._event(EventKind.FOREIGN, f"dropped datagrams from {source[0]}:{source[1]}")
         return ok
 
     def _answer(self, state: RobState, addr: tuple[str, int], rx_s: float) -> None:
         """Compute, check and send the reply to ``state``, then do the bookkeeping."""
         if not self._link_up.is_set():
             self._link_up.set()
-            self._emit(EventKind.LINK_UP, f"robot at {addr[0]}:{addr[1]}", state.ipoc)
+            self._event(EventKind.LINK_UP, f"robot at {addr[0]}:{addr[1]}", state.ipoc)
         values, events = self._corrector.reply(state, self.command)
         reply = self._format.build(state.ipoc, values, stop=self._corrector.stopped)
         if self._transport is not None:
@@ -644,7 +615,7 @@ class RsiEndpoint(Device):
         self._latency.add(latency_s)
         if latency_s * 1e3 > self.config.reply_warn_ms:
             self._slow += 1
-            self._emit(EventKind.SLOW_REPLY, f"reply took {latency_s * 1e3:.2f} ms", state.ipoc)
+            self._event(EventKind.SLOW_REPLY, f"reply took {latency_s * 1e3:.2f} ms", state.ipoc)
         if not state.has_positions:
             self._empty += 1
         self._delay_growth(state)
@@ -652,7 +623,7 @@ class RsiEndpoint(Device):
             self._clamps += kind is EventKind.CLAMPED
             self._not_finite += kind is EventKind.NOT_FINITE
             self._command_errors += kind is EventKind.COMMAND_FAILED
-            self._emit(kind, message, state.ipoc)
+            self._event(kind, message, state.ipoc)
 
     def _delay_growth(self, state: RobState) -> None:
         """Late answers the robot counted since the last packet (Delay D may reset to 0)."""
@@ -661,22 +632,25 @@ class RsiEndpoint(Device):
             return
         if self._delay is not None and delay > self._delay:
             self._late += delay - self._delay
-            self._emit(EventKind.LATE, f"Delay D {self._delay} -> {delay}", state.ipoc)
+            self._event(EventKind.LATE, f"Delay D {self._delay} -> {delay}", state.ipoc)
         self._delay = delay
 
-    def _emit(self, kind: EventKind, message: str, ipoc: str | None = None) -> None:
-        """Record an event, hand it on, log it (rate-limited per kind)."""
-        now_s = time.monotonic()
-        event = RsiEvent(kind, message, now_s, ipoc)
-        self.events.append(event)
-        if now_s - self._logged_s.get(kind, -math.inf) >= LOG_INTERVAL_S:
-            self._logged_s[kind] = now_s
-            logger.log(_QUIET.get(kind, logging.WARNING), "robot: %s: %s", kind.value, message)
-        if self._on_event is not None:
-            try:
-                self._on_event(event)
-            except Exception:  # a failing listener must not stop the replies
-                logger.exception("robot: event callback failed")
+    def _event(
+        self,
+        kind: EventKind,
+        message: str,
+        ipoc: str | None = None,
+        error: DeviceError | None = None,
+    ) -> None:
+        """Record an event; every kind but LINK_UP and STOP is a problem and carries an error."""
+        if error is None and kind not in _NOT_A_PROBLEM:
+            error = _event_error(kind, message)
+        self._emit(RsiEvent(DEVICE, kind, message, time.monotonic(), error, ipoc))
+
+    def _newest(self) -> tuple[RobState, float] | None:
+        if self._newest_state is None or self._last_rx_s is None:
+            return None
+        return self._newest_state, self._last_rx_s
 
     # -- the rest -----------------------------------------------------------------------------
 
@@ -714,10 +688,11 @@ class RsiEndpoint(Device):
     def _lose_link(self, silence_s: float) -> None:
         """The robot went silent: unlock, forget the run, tell the control layer."""
         self._link_up.clear()
-        self._links_lost += 1
+        self._link_losses += 1
         peer = self._peer
         self._reset_run()
-        self._emit(EventKind.LINK_LOST, f"no <Rob> from {peer} for {silence_s:.3f} s", None)
+        message = f"no <Rob> from {peer} for {silence_s:.3f} s"
+        self._event(EventKind.LINK_LOST, message, error=LinkLostError(DEVICE, message, silence_s))
 
     def _reset_run(self) -> None:
         """Forget the run's reference and IPOCs and the locked sender; a new run starts."""
@@ -726,6 +701,13 @@ class RsiEndpoint(Device):
         self._last_ipoc = None
         self._last_answer_rx_s = -math.inf
         self._delay = None
+
+
+def _event_error(kind: EventKind, message: str) -> DeviceError:
+    """The error an event of ``kind`` carries."""
+    if kind in _SAFETY:
+        return SafetyLimitError(DEVICE, kind.value, None, message)
+    return DeviceError(DEVICE, message)
 
 
 def _normal_host(host: str | None) -> str | None:

@@ -4,27 +4,23 @@ The endpoint answers every ``<Rob>`` in relative mode with all corrections 0, wh
 file's mode (at RSI start an absolute 0 is the start pose, so the robot holds still either way).
 Each line gives packets and rate, inter-arrival p50 and jitter (p99 - p50), reply latency
 p50/p99/max, late answers the robot counted (growth of ``Delay D``), and dropped datagrams from
-other senders. Events (link lost, late, foreign senders) go to stderr as they happen.
+other senders. Events (link lost, late, foreign senders) go to stderr as they happen; output
+and exit codes as for every probe (:mod:`dlod.drivers.probe`).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import json
-import math
-import sys
-import time
 from pathlib import Path
 
 from dlod.config import load_section, validate
 from dlod.drivers.kuka_rsi.config import RsiConfig
 from dlod.drivers.kuka_rsi.driver import RsiEndpoint, RsiStats
+from dlod.drivers.probe import ProbeOutput, check_seconds, watch
 from dlod.errors import ConfigError
 
 HELP = "KUKA RSI bring-up: hold the robot still, print rate, jitter, reply latency, late"
-
-EXIT_NO_PACKETS = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,14 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Probe the robot link; 0 if the robot sent, 1 if nothing came."""
+    """Probe the robot link; 0 if the robot sent, 1 if nothing came, 130 if interrupted."""
     config = _config(args)
-    if not (math.isfinite(args.seconds) and args.seconds > 0):
-        raise ConfigError(None, f"--seconds must be positive, not {args.seconds}")
-    try:
-        return asyncio.run(_probe(config, args.seconds, args.json))
-    except KeyboardInterrupt:
-        return 130
+    return asyncio.run(_probe(config, check_seconds(args.seconds), ProbeOutput("robot", args.json)))
 
 
 def _config(args: argparse.Namespace) -> RsiConfig:
@@ -64,55 +55,38 @@ def _config(args: argparse.Namespace) -> RsiConfig:
     return validate(args.config, "robot", data, RsiConfig)
 
 
-async def _probe(config: RsiConfig, seconds: float, as_json: bool) -> int:
-    """Run the endpoint for ``seconds``, printing every second and at the end."""
+async def _probe(config: RsiConfig, seconds: float, out: ProbeOutput) -> int:
+    """Run the endpoint for ``seconds``, reporting every second and at the end."""
     async with RsiEndpoint(config) as endpoint:
         host, port = endpoint.local_address
-        _note(f"listening on {host}:{port} for {seconds:g} s, holding the robot still")
-        start_s = time.monotonic()
-        deadline_s = start_s + seconds
-        next_s = start_s + 1.0
-        while (now_s := time.monotonic()) < deadline_s:
-            await asyncio.sleep(max(0.0, min(next_s, deadline_s) - now_s))
-            if time.monotonic() >= next_s:
-                _print(endpoint.stats(), next_s - start_s, as_json, final=False)
-                next_s += 1.0
+        out.note(f"listening on {host}:{port} for {seconds:g} s, holding the robot still")
+
+        def report(t_s: float) -> None:
+            stats = endpoint.stats()
+            out.report(t_s, stats, format_line(stats, t_s))
+
+        watched = await watch(seconds, report)
         stats = endpoint.stats()
-    _print(stats, time.monotonic() - start_s, as_json, final=True)
-    if not stats.packets:
-        _note(
+    out.report(watched.seconds, stats, format_line(stats, watched.seconds, final=True), final=True)
+    if not stats.received:
+        out.note(
             f"no <Rob> came to {host}:{port}: check the controller's IP_NUMBER and PORT "
             "(ETHERNET config), the cable and the PC's firewall"
         )
-        return EXIT_NO_PACKETS
-    return 0
-
-
-def _print(stats: RsiStats, elapsed_s: float, as_json: bool, final: bool) -> None:
-    """One line of statistics."""
-    if as_json:
-        record = {"t_s": round(elapsed_s, 3), "final": final} | stats.as_dict()
-        sys.stdout.write(json.dumps(record) + "\n")
-    else:
-        sys.stdout.write(format_line(stats, elapsed_s, final) + "\n")
-    sys.stdout.flush()
+    return out.exit_code(watched, came=bool(stats.received))
 
 
 def format_line(stats: RsiStats, elapsed_s: float, final: bool = False) -> str:
     """The human-readable line of ``stats``."""
-    gap, reply = stats.interarrival, stats.reply_latency
+    gap, reply = stats.interval, stats.latency
     rate_hz = stats.answered / elapsed_s if final and elapsed_s > 0 else stats.rate_hz
     delay = "-" if stats.delay is None else str(stats.delay)
     head = f"total {elapsed_s:5.1f} s" if final else f"{elapsed_s:5.1f} s"
     return (
-        f"{head}: {stats.packets} packets, {rate_hz:.1f} Hz | "
+        f"{head}: {stats.received} packets, {rate_hz:.1f} Hz | "
         f"interarrival p50 {gap.p50_s * 1e3:.2f} ms, jitter {(gap.p99_s - gap.p50_s) * 1e3:.2f} ms"
         f" | reply p50 {reply.p50_s * 1e3:.3f} p99 {reply.p99_s * 1e3:.3f} "
         f"max {reply.max_s * 1e3:.3f} ms | late {stats.late} (Delay {delay}) | "
         f"foreign {stats.foreign} | malformed {stats.malformed} | "
         f"link {'up' if stats.link_up else 'down'}"
     )
-
-
-def _note(text: str) -> None:
-    sys.stderr.write(f"dlod probe robot: {text}\n")
