@@ -10,6 +10,7 @@ built-in exception a caller would naturally catch (``ValueError``)::
      |    +-- SignalFileError        a signal file cannot be read as samples (.path, .line)
      |    +-- ConfigError            a config or parameter file is invalid (.path, .key)
      |    +-- ContactExpressionError a contact-set expression does not parse (.text, .column)
+     |    +-- UnknownFeatureError    (also KeyError): no feature of that name (.name, .known)
      +-- MissingExtraError           (also ImportError): an optional package is not installed
      +-- OutputError                 a result cannot be written (.path)
      +-- DeviceError                 a robot, sensor or camera misbehaves (.device)
@@ -25,6 +26,7 @@ Later parts (control, tasks) add their branches here.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 
@@ -89,6 +91,18 @@ class ContactExpressionError(InputError):
         self.column = column
         pointer = " " * column + "^"
         super().__init__(f"{message} at column {column + 1}:\n  {text}\n  {pointer}")
+
+
+class UnknownFeatureError(InputError, KeyError):
+    """No feature of the name ``name`` (``ft.M_abs``, ``vision.g``, ...); ``known`` lists them."""
+
+    def __init__(self, name: str, known: Iterable[str]) -> None:
+        self.name = name
+        self.known = tuple(known)
+        super().__init__(f"unknown feature {name!r}; known: {', '.join(self.known)}")
+
+    def __str__(self) -> str:
+        return str(self.args[0])  # not KeyError's repr of the message
 
 
 class MissingExtraError(DlodError, ImportError):
