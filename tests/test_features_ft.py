@@ -15,7 +15,7 @@ from dlod.drivers.ft_sensor import FtConfig, FtDriver, FtSample, Status
 from dlod.drivers.ft_sensor.codec import Wrench
 from dlod.drivers.ft_sensor.config import BusConfig
 from dlod.features import FeatureStream, FeatureStreamConfig, FtFeatureConfig, FtFeatures
-from dlod.features.ft import FILLING, UNUSABLE, FtSampleLike
+from dlod.features.ft import FILLING, NEW_OFFSET, UNUSABLE, FtSampleLike
 from dlod.features.names import FT_FEATURES
 from fakes.ft_sensor import FakeFtSensor, VirtualBusSensor
 from tests.ft_doubles import Load
@@ -161,6 +161,26 @@ def test_tare_skips_unusable_samples_and_set_offset_restores():
         path.set_offset((math.nan,) * 6)
     with pytest.raises(ValueError, match="at least 1"):
         path.tare(0)
+
+
+def test_the_tick_after_a_new_offset_is_invalid():
+    # the features jump where a tare takes effect: that tick restarts the detectors
+    path = features(window=1)
+    t = stamps(5).tolist()
+    path.push(t[0], (1.0,) * 6)
+    path.tare(2)
+    path.push(t[1], (3.0,) * 6)
+    path.push(t[2], (5.0,) * 6)
+    after_tare, next_tick = path.take(t[2]), path.take(t[2])
+    path.set_offset((0.0,) * 6)
+    after_set = path.take(t[2])
+    assert after_tare is not None
+    assert next_tick is not None
+    assert after_set is not None
+    assert (after_tare.valid, after_tare.reason) == (False, NEW_OFFSET)
+    assert after_tare.values[:6] == (1.0,) * 6  # 5 - mean(3, 5)
+    assert next_tick.valid
+    assert (after_set.valid, after_set.values[0]) == (False, 5.0)
 
 
 def test_under_translation_gravity_is_an_offset_and_the_tare_removes_it():

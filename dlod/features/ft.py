@@ -1,13 +1,14 @@
 """Force/torque features (paper section 4.2.2): filtered components, |F| and |M|, tare.
 
 Every F/T sample (500-1000 Hz, from :class:`~dlod.drivers.ft_sensor.FtDriver` or plain
-arrays) goes through a moving average per component, O(1) and allocation-free: six
+arrays) goes through a moving average per component, O(1) with no array allocated: six
 :class:`dlod.detect.filters.MovingAverage`, the same filter the detectors' smoothing uses (one
 implementation). The features are taken at the control rate: :meth:`FtFeatures.take` at each
 control tick gives the newest filtered value, the mean of the ``window_samples`` samples ending
 with the newest one received, never an older one. A window of one control period (10 samples at
-1 kHz, 5 at 500 Hz) is the box filter that keeps the 100 Hz series from aliasing; its corner
-rounding stays within one tick, so the slope detector's default ``junction_margin`` of 1 holds.
+1 kHz, 5 at 500 Hz) averages every sample into some tick, and its zeros fall on the multiples of
+the 100 Hz tick rate, where aliasing would come from; it rounds a corner over less than one tick
+on each side, so the slope detector's default ``junction_margin`` of 1 holds.
 
 Features, in :data:`~dlod.features.names.FT_FEATURES` order: the six components Fx, Fy, Fz,
 Mx, My, Mz of the filtered wrench minus the tare offset (N, N·m, sensor frame S), and |F| and
@@ -21,15 +22,19 @@ weight of tool and DLO is constant in S: a constant offset on every component (p
 footnote 5 restricts guarded moves to translations for this reason). The detectors look only at
 changes (slopes, jumps between fitted lines, distances between extrema), never at absolute
 thresholds, so the offset drops out of the components. |F| and |M| are not offset-invariant
-(|F + G| changes by the part of a contact force along G), so :meth:`FtFeatures.tare` in a state
-without contact (N, gripper at rest) before a move: it averages the next N usable samples and
-subtracts them from then on, which removes gravity exactly and leaves contact forces only,
-"zero when the DLO is in state N" as the paper assumes. Tare again after any rotation.
+(|F + G| changes by roughly the part of a contact force along G, not by its size), so
+:meth:`FtFeatures.tare` in a state without contact (N, gripper at rest) before a move: it
+averages the next N usable samples and subtracts them from then on, which removes gravity
+exactly and leaves contact forces only, "zero when the DLO is in state N" as the paper assumes.
+Tare again after any rotation.
 
-**Validity.** A sample tick is invalid when a sample since the previous tick was unusable
-(saturated gauge or critical status, as the driver's ``FtSample.usable`` says, or non-finite),
-while the moving average refills after that (it forgets what it held: an unusable sample
-leaves a hole in time), or when the newest sample is older than ``max_age_s`` at the tick.
+**Validity.** The features of a tick are invalid when a sample since the previous tick was
+unusable (saturated gauge or critical status, as the driver's ``FtSample.usable`` says, or not
+finite), when the newest sample is older than ``max_age_s`` at the tick, while the moving
+average is not full (at the start, and after an unusable sample, since it forgets what it held:
+an unusable sample leaves a hole in time), and at the first tick after the offset changed (a
+tare: the features jump there, and the invalid tick restarts the detectors instead of showing
+them a jump).
 """
 
 from __future__ import annotations
@@ -47,7 +52,8 @@ from dlod.errors import MAX_SAMPLE_MAGNITUDE
 LIMIT = MAX_SAMPLE_MAGNITUDE
 """Samples whose components sum to more than this in magnitude are unusable (and NaN is)."""
 UNUSABLE = "unusable F/T sample since the last tick (saturation, critical status or non-finite)"
-FILLING = "moving average filling after an unusable sample or a reset"
+FILLING = "moving average not full yet (start, reset or after an unusable sample)"
+NEW_OFFSET = "the offset changed since the last tick (a tare): the features jump"
 
 
 class WrenchLike(Protocol):
@@ -110,8 +116,9 @@ class FtFeatures:
         self._tare_left = 0
         self._tare_count = 0
         self._newest_s = -math.inf
-        self._filled = 0  # samples in the moving average since it was last emptied
+        self._filled = 0  # samples in the moving average (up to its length) since emptied
         self._unusable = False  # an unusable sample came since the last take()
+        self._new_offset = False  # the offset changed since the last take()
         self.samples = 0  # samples pushed, usable or not
         self.out_of_order = 0  # samples refused: stamped before the newest
 
@@ -160,7 +167,8 @@ class FtFeatures:
         f[3] = a[3].update(mx)
         f[4] = a[4].update(my)
         f[5] = a[5].update(mz)
-        self._filled += 1
+        if self._filled < self.config.window_samples:
+            self._filled += 1
         if self._tare_left:
             self._add_to_tare((fx, fy, fz, mx, my, mz))
 
@@ -178,12 +186,14 @@ class FtFeatures:
         reason = ""
         if self._unusable:
             reason = UNUSABLE
+        elif self._new_offset:
+            reason = NEW_OFFSET
         elif now_s - self._newest_s > self.config.max_age_s:
             age_ms = (now_s - self._newest_s) * 1e3
             reason = f"stale: newest F/T sample {age_ms:.0f} ms old at the tick"
         elif self._filled < self.config.window_samples:
             reason = FILLING
-        self._unusable = False
+        self._unusable = self._new_offset = False
         return FtFeatureValues(self._newest_s, values, not reason, reason)
 
     # Tare
@@ -213,6 +223,7 @@ class FtFeatures:
         if len(values) != 6 or not all(math.isfinite(x) for x in values):
             raise ValueError(f"an offset is six finite numbers, not {offset!r}")
         self._offset = values
+        self._new_offset = True
         self._tare_left = 0
 
     def reset(self) -> None:
@@ -233,3 +244,4 @@ class FtFeatures:
         self._tare_left -= 1
         if self._tare_left == 0:
             self._offset = tuple(x / self._tare_count for x in total)
+            self._new_offset = True

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Protocol
@@ -186,7 +186,7 @@ class FeatureStream:
         with self._lock:
             self._ft.push_sample(sample)
 
-    def push_wrench(self, stamp_s: float, wrench: tuple[float, ...], usable: bool = True) -> None:
+    def push_wrench(self, stamp_s: float, wrench: Sequence[float], usable: bool = True) -> None:
         """Take one F/T sample as Fx, Fy, Fz (N), Mx, My, Mz (N·m), frame S."""
         with self._lock:
             self._ft.push(stamp_s, wrench, usable)
