@@ -368,3 +368,23 @@ def test_pushing_from_another_thread_while_ticking():
     assert len(np.unique(series.t_s)) >= 2  # ticks fell between pushes of the other thread
     np.testing.assert_allclose(series.value[series.valid], newest_index[series.valid] - 2.0)
     assert series.value[-1] == n - 3.0
+
+
+def test_a_tare_restarts_the_detectors_of_ft_features():
+    stream = ft_stream(window=1)
+    recorder = Recorder()
+    stream.attach("ft.Fz", recorder)
+
+    def step(j: int) -> None:
+        stream.push_wrench(T0 + 0.01 * j, (0.0, 0.0, 2.0, 0.0, 0.0, 0.0))
+        stream.tick(T0 + 0.01 * j)
+
+    step(0)
+    stream.tare(2)
+    for j in range(1, 4):
+        step(j)  # the tare takes effect with the sample of step 2
+    stream.set_offset((0.0, 0.0, 1.5, 0.0, 0.0, 0.0))
+    for j in range(4, 6):
+        step(j)
+    assert recorder.calls == ["reset", 2.0, 2.0, "reset", 0.0, "reset", 0.5]
+    assert not stream.taring

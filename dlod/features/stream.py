@@ -202,6 +202,11 @@ class FeatureStream:
         with self._lock:
             return self._ft.taring
 
+    def set_offset(self, offset: Sequence[float]) -> None:
+        """Subtract this F/T offset (Fx..Mz) from now on, e.g. a tare taken earlier."""
+        with self._lock:
+            self._ft.set_offset(offset)
+
     @property
     def ft(self) -> FtFeatures:
         """The F/T feature path (offset, counters); change it through the stream's methods."""
@@ -245,9 +250,9 @@ class FeatureStream:
     ) -> None:
         """Append a vision features object (:func:`vision_values`); its ``reason``, if it has
         one, says why an invalid one is invalid."""
-        reason = str(getattr(features, "reason", "") or "") or "invalid vision features"
-        valid = bool(features.valid)
-        self.push_vision(capture_time_s, vision_values(features, fields), valid, reason)
+        reason = str(getattr(features, "reason", None) or "invalid vision features")
+        values = vision_values(features, fields)
+        self.push_vision(capture_time_s, values, bool(features.valid), reason)
 
     # The control tick
 
@@ -267,7 +272,8 @@ class FeatureStream:
     # Reading
 
     def latest(self, name: str) -> FeatureSample | None:
-        """The newest sample of ``name`` (None before the first).
+        """The newest sample of ``name`` (None before the first); F/T features are as of the
+        last :meth:`tick`.
 
         :raises ~dlod.errors.UnknownFeatureError: no feature has that name.
         """
