@@ -38,7 +38,6 @@ import math
 import socket
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -46,6 +45,7 @@ from typing import Any, TypeVar
 import can
 import numpy as np
 
+from dlod.detect.filters import MovingAverage
 from dlod.drivers.base import Device, DeviceEvent
 from dlod.drivers.ft_sensor import codec
 from dlod.drivers.ft_sensor.codec import (
@@ -205,8 +205,7 @@ class WrenchFilter:
 
     def __init__(self, config: FilterConfig) -> None:
         self._config = config
-        self._window: deque[FloatArray] = deque(maxlen=config.window_samples)
-        self._sum = np.zeros(6)
+        self._averages = [MovingAverage(config.window_samples) for _ in range(6)]
         self._state: FloatArray | None = None
         self._stamp_s = 0.0
 
@@ -220,17 +219,13 @@ class WrenchFilter:
 
     def reset(self) -> None:
         """Forget the history (after a tare or a reconnect)."""
-        self._window.clear()
-        self._sum = np.zeros(6)
+        for average in self._averages:
+            average.reset()
         self._state = None
 
     def _moving_average(self, wrench: FloatArray) -> FloatArray:
-        """Mean of the last window_samples wrenches."""
-        if len(self._window) == self._window.maxlen:
-            self._sum = self._sum - self._window[0]
-        self._window.append(wrench)
-        self._sum = self._sum + wrench
-        return self._sum / len(self._window)
+        """Mean of the last window_samples wrenches (one O(1) average per component)."""
+        return np.array([a.update(float(x)) for a, x in zip(self._averages, wrench, strict=True)])
 
     def _low_pass(self, wrench: FloatArray, stamp_s: float) -> FloatArray:
         """First order, time constant 1/(2π fc), exact for the actual sample interval."""
