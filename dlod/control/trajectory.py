@@ -1,0 +1,171 @@
+"""Guarded linear moves as pure functions of time: a trapezoidal speed profile along a straight
+line, and the controlled stop ramp that replaces its rest.
+
+::
+
+    move = LinearMove(direction=(0, 0, -1), speed_mm_s=10, accel_mm_s2=50, max_travel_mm=40)
+    profile = Profile.start(move, t0_s=0.0)
+    profile.travel_mm(t_s), profile.speed_mm_s(t_s), profile.phase(t_s)
+    profile = profile.stopped(t_s, decel_mm_s2=100)  # from here: a ramp to standstill
+
+A profile is a short tuple of segments of constant acceleration, so evaluating it is a few
+multiplications (the RSI endpoint samples it inside its packet handler). Travel is in mm along
+the move's unit direction, in the robot's base frame; times are the sampler's clock (the
+robot's cycles, see :mod:`dlod.control.sampler`).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+Vector3 = tuple[float, float, float]
+
+
+class Phase(enum.Enum):
+    """Where a profile is at a time."""
+
+    WAITING = "waiting"  # before its start
+    ACCELERATING = "accelerating"
+    CRUISING = "cruising"  # at constant speed: where detection is active (paper 5.2)
+    DECELERATING = "decelerating"  # the planned end of the move
+    STOPPING = "stopping"  # a stop ramp (a transition, a limit, an abort)
+    DONE = "done"  # at rest
+
+
+class LinearMove(BaseModel):
+    """A straight-line move of the TCP: direction, cruise speed, acceleration, maximum travel."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    direction: Vector3 = Field(description="unit vector in the base frame (normalised if not)")
+    speed_mm_s: float = Field(gt=0, le=1000, description="cruise speed")
+    accel_mm_s2: float = Field(gt=0, le=10_000, description="acceleration and planned braking")
+    max_travel_mm: float = Field(gt=0, le=5000, description="the move ends here at the latest")
+
+    @field_validator("direction")
+    @classmethod
+    def _unit(cls, direction: Vector3) -> Vector3:
+        norm = math.sqrt(sum(c * c for c in direction))
+        if not (math.isfinite(norm) and norm > 1e-9):
+            raise ValueError(f"direction {direction} has no length")
+        x, y, z = (c / norm for c in direction)
+        return (x, y, z)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Constant acceleration from ``t0_s`` to ``t1_s``, starting at ``s0_mm`` with ``v0_mm_s``."""
+
+    t0_s: float
+    t1_s: float
+    s0_mm: float
+    v0_mm_s: float
+    a_mm_s2: float
+    phase: Phase
+
+    def travel_mm(self, t_s: float) -> float:
+        dt = t_s - self.t0_s
+        return self.s0_mm + self.v0_mm_s * dt + 0.5 * self.a_mm_s2 * dt * dt
+
+    def speed_mm_s(self, t_s: float) -> float:
+        return self.v0_mm_s + self.a_mm_s2 * (t_s - self.t0_s)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """The travel along a move's direction over time: segments end to end, then rest."""
+
+    move: LinearMove
+    segments: tuple[Segment, ...]
+
+    @classmethod
+    def start(cls, move: LinearMove, t0_s: float) -> Profile:
+        """Accelerate, cruise, brake to stop exactly at ``max_travel_mm`` (a triangle if the
+        travel is too short to reach the cruise speed)."""
+        a, length = move.accel_mm_s2, move.max_travel_mm
+        v = min(move.speed_mm_s, math.sqrt(a * length))  # the peak speed
+        ramp_s, ramp_mm = v / a, v * v / (2 * a)
+        cruise_s = (length - 2 * ramp_mm) / v
+        t1, t2 = t0_s + ramp_s, t0_s + ramp_s + cruise_s
+        segments = (
+            Segment(t0_s, t1, 0.0, 0.0, a, Phase.ACCELERATING),
+            Segment(t1, t2, ramp_mm, v, 0.0, Phase.CRUISING),
+            Segment(t2, t2 + ramp_s, length - ramp_mm, v, -a, Phase.DECELERATING),
+        )
+        return cls(move, tuple(s for s in segments if s.t1_s > s.t0_s))
+
+    @property
+    def t0_s(self) -> float:
+        """When the move starts."""
+        return self.segments[0].t0_s
+
+    @property
+    def end_s(self) -> float:
+        """When it is at rest."""
+        return self.segments[-1].t1_s
+
+    @property
+    def final_travel_mm(self) -> float:
+        """Where it comes to rest."""
+        last = self.segments[-1]
+        return last.travel_mm(last.t1_s)
+
+    def travel_mm(self, t_s: float) -> float:
+        """Distance along the direction at ``t_s``."""
+        segment = self._at(t_s)
+        if segment is None:
+            return 0.0 if t_s < self.t0_s else self.final_travel_mm
+        return segment.travel_mm(t_s)
+
+    def speed_mm_s(self, t_s: float) -> float:
+        """Speed along the direction at ``t_s``."""
+        segment = self._at(t_s)
+        return 0.0 if segment is None else max(0.0, segment.speed_mm_s(t_s))
+
+    def phase(self, t_s: float) -> Phase:
+        """What the profile does at ``t_s``."""
+        segment = self._at(t_s)
+        if segment is not None:
+            return segment.phase
+        return Phase.WAITING if t_s < self.t0_s else Phase.DONE
+
+    def tcp_offset_mm(self, t_s: float) -> Vector3:
+        """The TCP's displacement from the start, base frame."""
+        s = self.travel_mm(t_s)
+        x, y, z = self.move.direction
+        return (s * x, s * y, s * z)
+
+    def stopped(self, t_s: float, decel_mm_s2: float) -> Profile:
+        """This profile until ``t_s``, then a ramp to standstill at ``decel_mm_s2`` (never a
+        jump in speed); unchanged when at rest, already stopping, or when its planned braking
+        ends sooner."""
+        if not decel_mm_s2 > 0:
+            raise ValueError(f"a stop ramp needs a positive deceleration, not {decel_mm_s2}")
+        v = self.speed_mm_s(t_s)
+        if v <= 0.0 or self.phase(t_s) is Phase.STOPPING or t_s >= self.end_s:
+            return self
+        ramp_s = v / decel_mm_s2
+        if t_s + ramp_s >= self.end_s:
+            return self  # the planned braking is as quick already
+        kept = tuple(
+            Segment(s.t0_s, min(s.t1_s, t_s), s.s0_mm, s.v0_mm_s, s.a_mm_s2, s.phase)
+            for s in self.segments
+            if s.t0_s < t_s
+        )
+        ramp = Segment(t_s, t_s + ramp_s, self.travel_mm(t_s), v, -decel_mm_s2, Phase.STOPPING)
+        return Profile(self.move, (*kept, ramp))
+
+    def stop_distance_mm(self, t_s: float, decel_mm_s2: float) -> float:
+        """How far a stop ramp begun at ``t_s`` still travels (v² / 2a)."""
+        v = self.speed_mm_s(t_s)
+        return v * v / (2 * decel_mm_s2)
+
+    def _at(self, t_s: float) -> Segment | None:
+        for segment in self.segments:
+            if segment.t0_s <= t_s < segment.t1_s:
+                return segment
+        return None

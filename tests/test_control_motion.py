@@ -1,0 +1,117 @@
+"""The control loop's clock and the guarded move's profile and stop ramp."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from dlod.control.clock import SimulatedClock, WallClock
+from dlod.control.trajectory import LinearMove, Phase, Profile
+
+DOWN = LinearMove(direction=(0, 0, -2), speed_mm_s=10, accel_mm_s2=50, max_travel_mm=40)
+
+
+def sampled(profile: Profile, dt_s: float = 0.001) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t = np.arange(profile.t0_s - 0.1, profile.end_s + 0.1, dt_s)
+    s = np.array([profile.travel_mm(x) for x in t])
+    v = np.array([profile.speed_mm_s(x) for x in t])
+    return t, s, v
+
+
+def test_a_trapezoid_accelerates_cruises_and_brakes_to_its_travel():
+    profile = Profile.start(DOWN, t0_s=1.0)
+    assert DOWN.direction == (0.0, 0.0, -1.0)  # normalised
+    assert profile.end_s == pytest.approx(1.0 + 0.2 + 3.8 + 0.2)  # 1 mm per ramp, 38 cruising
+    t, s, v = sampled(profile)
+    assert s[0] == 0.0
+    assert s[-1] == pytest.approx(40.0)
+    assert v.max() == pytest.approx(10.0)
+    assert np.all(np.diff(s) >= -1e-12)  # never backwards
+    assert np.abs(np.diff(v)).max() <= 50 * 0.001 + 1e-9  # acceleration bounded: no jumps
+    assert np.gradient(s, t)[len(t) // 2] == pytest.approx(10.0, rel=1e-3)  # speed is ds/dt
+    phases = [profile.phase(x) for x in (0.5, 1.1, 3.0, 5.1, 6.5)]
+    assert phases == [Phase.WAITING, Phase.ACCELERATING, Phase.CRUISING, Phase.DECELERATING,
+                      Phase.DONE]  # fmt: skip
+    assert profile.tcp_offset_mm(10.0) == pytest.approx((0.0, 0.0, -40.0))
+
+
+def test_a_short_move_is_a_triangle():
+    short = DOWN.model_copy(update={"max_travel_mm": 0.5})
+    profile = Profile.start(short, t0_s=0.0)
+    _, s, v = sampled(profile)
+    assert v.max() == pytest.approx(math.sqrt(50 * 0.5), rel=1e-2)  # 5 mm/s < the cruise 10
+    assert s[-1] == pytest.approx(0.5)
+    assert Phase.CRUISING not in {profile.phase(x) for x in np.linspace(0, profile.end_s, 50)}
+
+
+def test_a_stop_ramps_down_from_the_speed_it_has():
+    profile = Profile.start(DOWN, t0_s=0.0)
+    stopped = profile.stopped(2.0, decel_mm_s2=100)
+    assert stopped.travel_mm(1.5) == profile.travel_mm(1.5)  # the past is kept
+    assert stopped.phase(2.05) is Phase.STOPPING
+    assert stopped.end_s == pytest.approx(2.1)  # 10 mm/s at 100 mm/s²
+    overshoot = stopped.final_travel_mm - profile.travel_mm(2.0)
+    assert overshoot == pytest.approx(profile.stop_distance_mm(2.0, 100))
+    assert overshoot == pytest.approx(0.5)  # v² / 2a
+    _, _, v = sampled(stopped)
+    assert np.abs(np.diff(v)).max() <= 100 * 0.001 + 1e-9
+    assert stopped.stopped(2.05, 100) is stopped  # a second stop changes nothing
+    assert profile.stopped(9.0, 100) is profile  # at rest already
+    assert profile.stopped(3.95, 10) is profile  # the planned braking is quicker
+
+
+def test_a_stop_while_accelerating_is_smooth():
+    profile = Profile.start(DOWN, t0_s=0.0)
+    stopped = profile.stopped(0.1, decel_mm_s2=50)  # at 5 mm/s
+    assert stopped.speed_mm_s(0.1) == pytest.approx(5.0)
+    assert stopped.end_s == pytest.approx(0.2)
+    assert stopped.final_travel_mm == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{"direction": (0, 0, 0)}, {"speed_mm_s": 0}, {"accel_mm_s2": -1}, {"max_travel_mm": 1e9},
+     {"direction": (math.nan, 0, 1)}, {"speed": 3}],
+)  # fmt: skip
+def test_a_bad_move_is_refused(change):
+    with pytest.raises(ValidationError):
+        LinearMove.model_validate(DOWN.model_dump() | change)
+
+
+async def test_the_simulated_clock_ticks_at_once_and_steps_the_simulation():
+    steps: list[float] = []
+    clock = SimulatedClock(0.01, on_advance=steps.append)
+    ticks = [await clock.tick() for _ in range(5)]
+    assert [t.index for t in ticks] == [0, 1, 2, 3, 4]
+    assert [t.now_s for t in ticks] == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04])
+    assert steps == pytest.approx([0.01, 0.02, 0.03, 0.04])
+    assert clock.stats().overruns == 0
+
+
+async def test_the_wall_clock_keeps_absolute_deadlines_and_skips_what_an_overrun_missed():
+    clock = WallClock(0.01)
+    first = await clock.tick()
+    for _ in range(9):
+        await clock.tick()
+    tenth = await clock.tick()
+    assert tenth.deadline_s - first.deadline_s == pytest.approx(0.1)  # no drift
+    assert tenth.late_s < 0.01
+    await asyncio.sleep(0.035)  # the work of one tick took three and a half periods
+    late = await clock.tick()  # deadlines 11 and 12 passed: skipped; 13 is run, late
+    assert late.missed == 2
+    assert late.index == tenth.index + 3
+    assert 0 < late.late_s < 0.01
+    stats = clock.stats()
+    assert (stats.overruns, stats.missed, stats.ticks) == (1, 2, 12)
+    following = await clock.tick()
+    assert following.missed == 0
+    assert following.deadline_s == pytest.approx(late.deadline_s + 0.01)
+
+
+def test_a_clock_needs_a_period():
+    with pytest.raises(ValueError, match="positive"):
+        WallClock(0.0)
