@@ -10,7 +10,9 @@ import pytest
 from pydantic import ValidationError
 
 from dlod.control.clock import SimulatedClock, WallClock
-from dlod.control.trajectory import LinearMove, Phase, Profile
+from dlod.control.sampler import MotionSampler
+from dlod.control.trajectory import LinearMove, Phase, Profile, YawMove
+from dlod.drivers.kuka_rsi.codec import RobState
 
 DOWN = LinearMove(direction=(0, 0, -2), speed_mm_s=10, accel_mm_s2=50, max_travel_mm=40)
 
@@ -23,7 +25,7 @@ def sampled(profile: Profile, dt_s: float = 0.001) -> tuple[np.ndarray, np.ndarr
 
 
 def test_a_trapezoid_accelerates_cruises_and_brakes_to_its_travel():
-    profile = Profile.start(DOWN, t0_s=1.0)
+    profile = DOWN.profile(t0_s=1.0)
     assert DOWN.direction == (0.0, 0.0, -1.0)  # normalised
     assert profile.end_s == pytest.approx(1.0 + 0.2 + 3.8 + 0.2)  # 1 mm per ramp, 38 cruising
     t, s, v = sampled(profile)
@@ -36,12 +38,12 @@ def test_a_trapezoid_accelerates_cruises_and_brakes_to_its_travel():
     phases = [profile.phase(x) for x in (0.5, 1.1, 3.0, 5.1, 6.5)]
     assert phases == [Phase.WAITING, Phase.ACCELERATING, Phase.CRUISING, Phase.DECELERATING,
                       Phase.DONE]  # fmt: skip
-    assert profile.tcp_offset_mm(10.0) == pytest.approx((0.0, 0.0, -40.0))
+    assert DOWN.offset(profile, 10.0) == pytest.approx((0.0, 0.0, -40.0, 0.0))
 
 
 def test_a_short_move_is_a_triangle():
     short = DOWN.model_copy(update={"max_travel_mm": 0.5})
-    profile = Profile.start(short, t0_s=0.0)
+    profile = short.profile(t0_s=0.0)
     _, s, v = sampled(profile)
     assert v.max() == pytest.approx(math.sqrt(50 * 0.5), rel=1e-2)  # 5 mm/s < the cruise 10
     assert s[-1] == pytest.approx(0.5)
@@ -49,7 +51,7 @@ def test_a_short_move_is_a_triangle():
 
 
 def test_a_stop_ramps_down_from_the_speed_it_has():
-    profile = Profile.start(DOWN, t0_s=0.0)
+    profile = DOWN.profile(t0_s=0.0)
     stopped = profile.stopped(2.0, decel_mm_s2=100)
     assert stopped.travel_mm(1.5) == profile.travel_mm(1.5)  # the past is kept
     assert stopped.phase(2.05) is Phase.STOPPING
@@ -65,7 +67,7 @@ def test_a_stop_ramps_down_from_the_speed_it_has():
 
 
 def test_a_stop_while_accelerating_is_smooth():
-    profile = Profile.start(DOWN, t0_s=0.0)
+    profile = DOWN.profile(t0_s=0.0)
     stopped = profile.stopped(0.1, decel_mm_s2=50)  # at 5 mm/s
     assert stopped.speed_mm_s(0.1) == pytest.approx(5.0)
     assert stopped.end_s == pytest.approx(0.2)
@@ -115,3 +117,49 @@ async def test_the_wall_clock_keeps_absolute_deadlines_and_skips_what_an_overrun
 def test_a_clock_needs_a_period():
     with pytest.raises(ValueError, match="positive"):
         WallClock(0.0)
+
+
+def test_a_yaw_turns_by_its_signed_angle():
+    turn = YawMove(angle_deg=-30, speed_deg_s=10, accel_deg_s2=20)
+    profile = turn.profile(t0_s=0.0)
+    assert turn.offset(profile, profile.end_s) == pytest.approx((0.0, 0.0, 0.0, -30.0))
+    assert turn.offset(profile, 1.0)[3] == pytest.approx(-7.5)  # 0.5 s ramp (2.5°), 0.5 s at 10
+    assert profile.speed_mm_s(1.0) == pytest.approx(10.0)
+
+
+def test_a_zero_move_is_done_at_once():
+    profile = Profile.start(0.0, 10.0, 50.0, t0_s=2.0)
+    assert profile.phase(2.0) is Phase.DONE
+    assert profile.final_travel_mm == 0.0
+
+
+def test_the_sampler_sends_the_profile_as_increments_one_robot_cycle_at_a_time():
+    sampler = MotionSampler(cycle_s=0.004)
+    rob = RobState("1")
+    assert sampler(rob) == (0.0,) * 6  # no move: hold still
+    sampler.start(DOWN)
+    steps = [sampler(rob) for _ in range(2000)]  # 8 s: the whole 5.2 s move and rest
+    total = np.sum(steps, axis=0)
+    assert total == pytest.approx((0, 0, -40.0, 0, 0, 0), abs=1e-9)
+    assert max(abs(s[2]) for s in steps) == pytest.approx(10.0 * 0.004, rel=1e-6)  # cruise
+    assert sampler.phase is Phase.DONE
+    assert sampler.offset == pytest.approx((0.0, 0.0, -40.0, 0.0))
+
+
+def test_the_sampler_stops_with_a_ramp_and_the_next_move_starts_where_it_ended():
+    sampler = MotionSampler(cycle_s=0.004)
+    rob = RobState("1")
+    sampler.start(DOWN)
+    for _ in range(500):  # 2 s: cruising
+        sampler(rob)
+    cruising = sampler.phase
+    stopped_at = sampler.travel
+    sampler.stop()  # 100 mm/s² by default: 0.1 s and 0.5 mm to standstill
+    steps = [sampler(rob)[2] for _ in range(50)]
+    assert (cruising, sampler.phase) == (Phase.CRUISING, Phase.DONE)
+    assert sampler.travel - stopped_at == pytest.approx(0.5, abs=1e-6)
+    assert np.all(np.abs(np.diff(steps)) <= 100 * 0.004**2 + 1e-12)  # no jump in speed
+    sampler.start(YawMove(angle_deg=10, speed_deg_s=5, accel_deg_s2=10))
+    for _ in range(1000):
+        sampler(rob)
+    assert sampler.offset == pytest.approx((0.0, 0.0, -(stopped_at + 0.5), 10.0))

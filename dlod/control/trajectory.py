@@ -1,17 +1,19 @@
-"""Guarded linear moves as pure functions of time: a trapezoidal speed profile along a straight
-line, and the controlled stop ramp that replaces its rest.
+"""Guarded moves as pure functions of time: a trapezoidal speed profile along a straight line
+(or about the vertical), and the controlled stop ramp that replaces its rest.
 
 ::
 
     move = LinearMove(direction=(0, 0, -1), speed_mm_s=10, accel_mm_s2=50, max_travel_mm=40)
-    profile = Profile.start(move, t0_s=0.0)
+    profile = move.profile(t0_s=0.0)
     profile.travel_mm(t_s), profile.speed_mm_s(t_s), profile.phase(t_s)
     profile = profile.stopped(t_s, decel_mm_s2=100)  # from here: a ramp to standstill
+    move.offset(profile, t_s)  # (x, y, z, a): mm, mm, mm, deg from the move's start
 
 A profile is a short tuple of segments of constant acceleration, so evaluating it is a few
-multiplications (the RSI endpoint samples it inside its packet handler). Travel is in mm along
-the move's unit direction, in the robot's base frame; times are the sampler's clock (the
-robot's cycles, see :mod:`dlod.control.sampler`).
+multiplications (the RSI endpoint samples it inside its packet handler). It is one distance
+over time: mm along a :class:`LinearMove`'s unit direction in the robot's base frame, or
+degrees about the base Z axis for a :class:`YawMove` (the names say mm; for a yaw read deg).
+Times are the sampler's clock (the robot's cycles, see :mod:`dlod.control.sampler`).
 """
 
 from __future__ import annotations
@@ -36,6 +38,10 @@ class Phase(enum.Enum):
     DONE = "done"  # at rest
 
 
+Offset = tuple[float, float, float, float]
+"""x, y, z (mm) and a (deg, about the base Z axis) from where a move started."""
+
+
 class LinearMove(BaseModel):
     """A straight-line move of the TCP: direction, cruise speed, acceleration, maximum travel."""
 
@@ -54,6 +60,49 @@ class LinearMove(BaseModel):
             raise ValueError(f"direction {direction} has no length")
         x, y, z = (c / norm for c in direction)
         return (x, y, z)
+
+    @property
+    def accel(self) -> float:
+        """The profile's acceleration (mm/s²)."""
+        return self.accel_mm_s2
+
+    def profile(self, t0_s: float) -> Profile:
+        """The move's trapezoid, starting at ``t0_s``."""
+        return Profile.start(self.max_travel_mm, self.speed_mm_s, self.accel_mm_s2, t0_s)
+
+    def offset(self, profile: Profile, t_s: float) -> Offset:
+        """The TCP's displacement at ``t_s`` (no turn)."""
+        s = profile.travel_mm(t_s)
+        x, y, z = self.direction
+        return (s * x, s * y, s * z, 0.0)
+
+
+class YawMove(BaseModel):
+    """A turn of the tool about the base Z axis (through the TCP): angle, speed, acceleration."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    angle_deg: float = Field(
+        ge=-180, le=180, description="signed: positive turns counter-clockwise"
+    )
+    speed_deg_s: float = Field(gt=0, le=90, description="cruise speed")
+    accel_deg_s2: float = Field(gt=0, le=1000, description="acceleration and planned braking")
+
+    @property
+    def accel(self) -> float:
+        """The profile's acceleration (deg/s²)."""
+        return self.accel_deg_s2
+
+    def profile(self, t0_s: float) -> Profile:
+        """The turn's trapezoid (in degrees, unsigned), starting at ``t0_s``."""
+        return Profile.start(abs(self.angle_deg), self.speed_deg_s, self.accel_deg_s2, t0_s)
+
+    def offset(self, profile: Profile, t_s: float) -> Offset:
+        """The turn at ``t_s``, signed."""
+        return (0.0, 0.0, 0.0, math.copysign(profile.travel_mm(t_s), self.angle_deg))
+
+
+Move = LinearMove | YawMove
 
 
 @dataclass(frozen=True)
@@ -77,17 +126,18 @@ class Segment:
 
 @dataclass(frozen=True)
 class Profile:
-    """The travel along a move's direction over time: segments end to end, then rest."""
+    """The distance travelled over time: segments end to end, then rest."""
 
-    move: LinearMove
     segments: tuple[Segment, ...]
 
     @classmethod
-    def start(cls, move: LinearMove, t0_s: float) -> Profile:
-        """Accelerate, cruise, brake to stop exactly at ``max_travel_mm`` (a triangle if the
-        travel is too short to reach the cruise speed)."""
-        a, length = move.accel_mm_s2, move.max_travel_mm
-        v = min(move.speed_mm_s, math.sqrt(a * length))  # the peak speed
+    def start(cls, length: float, speed: float, accel: float, t0_s: float) -> Profile:
+        """Accelerate, cruise, brake to stop exactly at ``length`` (a triangle if it is too
+        short to reach the cruise ``speed``)."""
+        if not (length > 0 and speed > 0 and accel > 0):
+            return cls((Segment(t0_s, t0_s, 0.0, 0.0, 0.0, Phase.DONE),))
+        a = accel
+        v = min(speed, math.sqrt(a * length))  # the peak speed
         ramp_s, ramp_mm = v / a, v * v / (2 * a)
         cruise_s = (length - 2 * ramp_mm) / v
         t1, t2 = t0_s + ramp_s, t0_s + ramp_s + cruise_s
@@ -96,7 +146,7 @@ class Profile:
             Segment(t1, t2, ramp_mm, v, 0.0, Phase.CRUISING),
             Segment(t2, t2 + ramp_s, length - ramp_mm, v, -a, Phase.DECELERATING),
         )
-        return cls(move, tuple(s for s in segments if s.t1_s > s.t0_s))
+        return cls(tuple(s for s in segments if s.t1_s > s.t0_s))
 
     @property
     def t0_s(self) -> float:
@@ -133,12 +183,6 @@ class Profile:
             return segment.phase
         return Phase.WAITING if t_s < self.t0_s else Phase.DONE
 
-    def tcp_offset_mm(self, t_s: float) -> Vector3:
-        """The TCP's displacement from the start, base frame."""
-        s = self.travel_mm(t_s)
-        x, y, z = self.move.direction
-        return (s * x, s * y, s * z)
-
     def stopped(self, t_s: float, decel_mm_s2: float) -> Profile:
         """This profile until ``t_s``, then a ramp to standstill at ``decel_mm_s2`` (never a
         jump in speed); unchanged when at rest, already stopping, or when its planned braking
@@ -157,7 +201,7 @@ class Profile:
             if s.t0_s < t_s
         )
         ramp = Segment(t_s, t_s + ramp_s, self.travel_mm(t_s), v, -decel_mm_s2, Phase.STOPPING)
-        return Profile(self.move, (*kept, ramp))
+        return Profile((*kept, ramp))
 
     def stop_distance_mm(self, t_s: float, decel_mm_s2: float) -> float:
         """How far a stop ramp begun at ``t_s`` still travels (v² / 2a)."""
