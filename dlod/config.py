@@ -25,6 +25,7 @@ SECTIONS = {
     "robot": ("dlod.drivers.kuka_rsi.config", "RsiConfig"),
     "ft": ("dlod.drivers.ft_sensor.config", "FtConfig"),
     "camera": ("dlod.drivers.camera.config", "CameraConfig"),
+    "control": ("dlod.control.safety", "ControlConfig"),
 }
 """Section name -> (module, pydantic model); imported only when the section is read."""
 
