@@ -64,6 +64,10 @@ def test_a_stop_ramps_down_from_the_speed_it_has():
     assert stopped.stopped(2.05, 100) is stopped  # a second stop changes nothing
     assert profile.stopped(9.0, 100) is profile  # at rest already
     assert profile.stopped(3.95, 10) is profile  # the planned braking is quicker
+    for before_or_at_start in (-1.0, 0.0):
+        never = profile.stopped(before_or_at_start, 100)
+        assert never.final_travel_mm == 0.0
+        assert never.phase(1.0) is Phase.DONE
 
 
 def test_a_stop_while_accelerating_is_smooth():

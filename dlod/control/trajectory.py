@@ -185,22 +185,24 @@ class Profile:
 
     def stopped(self, t_s: float, decel_mm_s2: float) -> Profile:
         """This profile until ``t_s``, then a ramp to standstill at ``decel_mm_s2`` (never a
-        jump in speed); unchanged when at rest, already stopping, or when its planned braking
-        ends sooner."""
+        jump in speed); a move that has not started yet does not start. Unchanged when at
+        rest, already stopping, or when its planned braking ends sooner."""
         if not decel_mm_s2 > 0:
             raise ValueError(f"a stop ramp needs a positive deceleration, not {decel_mm_s2}")
         v = self.speed_mm_s(t_s)
-        if v <= 0.0 or self.phase(t_s) is Phase.STOPPING or t_s >= self.end_s:
+        if self.phase(t_s) in (Phase.STOPPING, Phase.DONE):
             return self
-        ramp_s = v / decel_mm_s2
-        if t_s + ramp_s >= self.end_s:
+        if v > 0.0 and t_s + v / decel_mm_s2 >= self.end_s:
             return self  # the planned braking is as quick already
         kept = tuple(
             Segment(s.t0_s, min(s.t1_s, t_s), s.s0_mm, s.v0_mm_s, s.a_mm_s2, s.phase)
             for s in self.segments
             if s.t0_s < t_s
         )
-        ramp = Segment(t_s, t_s + ramp_s, self.travel_mm(t_s), v, -decel_mm_s2, Phase.STOPPING)
+        here = self.travel_mm(t_s)
+        if v <= 0.0:  # not moving yet (or at its very start): it stays where it is
+            return Profile((*kept, Segment(t_s, t_s, here, 0.0, 0.0, Phase.DONE)))
+        ramp = Segment(t_s, t_s + v / decel_mm_s2, here, v, -decel_mm_s2, Phase.STOPPING)
         return Profile((*kept, ramp))
 
     def stop_distance_mm(self, t_s: float, decel_mm_s2: float) -> float:

@@ -1,0 +1,109 @@
+"""The control loop on the simulated cell: moves, safety stops, cancellation, lost devices."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from dlod.control.clock import SimulatedClock
+from dlod.control.loop import ControlLoop, Outcome, TickContext
+from dlod.control.safety import ControlConfig, SafetyMonitor
+from dlod.control.trajectory import LinearMove, Phase
+from dlod.features.stream import FeatureStream
+from fakes.scenarios.catalog import scenarios
+from fakes.sim import SimCell
+
+DOWN = LinearMove(direction=(0, 0, -1), speed_mm_s=4, accel_mm_s2=20, max_travel_mm=8)
+
+
+class MoveOnce:
+    """The simplest skill: one move, done at standstill."""
+
+    name = "move once"
+
+    def __init__(self, move: LinearMove) -> None:
+        self.move = move
+        self.ticks = 0
+
+    def begin(self, context: TickContext) -> None:
+        context.sampler.start(self.move)
+
+    def step(self, context: TickContext) -> Outcome | None:
+        self.ticks += 1
+        if context.sampler.phase is Phase.DONE:
+            return Outcome(True, "moved")
+        return None
+
+
+def loop_on(cell: SimCell, **limits: object) -> ControlLoop:
+    stream = FeatureStream()
+    cell.connect(stream)
+    clock = SimulatedClock(0.01, start_s=cell.now_s(), on_advance=cell.advance_to)
+    return ControlLoop(clock, cell, stream, SafetyMonitor(ControlConfig.model_validate(limits)))
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return scenarios()["end-onto-face"]  # the wire's end is pressed onto a face after ~2 mm
+
+
+async def test_a_move_runs_to_its_end_at_the_control_rate(scenario):
+    cell = SimCell(scenario)
+    loop = loop_on(cell)
+    skill = MoveOnce(DOWN)
+    outcome = await loop.run(skill)
+    assert outcome.ok
+    assert cell.tcp_offset_mm == pytest.approx((0.0, 0.0, -8.0), abs=1e-6)
+    duration_s = DOWN.profile(0.0).end_s
+    assert skill.ticks == pytest.approx(duration_s / 0.01, abs=2)
+    stats = loop.stats()
+    assert stats.cycle.count == skill.ticks
+    assert stats.clock.overruns == 0
+    assert [str(change.truth.state) for change in cell.truth][:2] == ["N", "V/F"]
+
+
+async def test_a_force_limit_stops_the_robot_with_a_ramp(scenario):
+    cell = SimCell(scenario)
+    # the pressed end's moment is about 2e-3 N·m, the noise 4e-5 (the force is lost in noise)
+    loop = loop_on(cell, max_moment_nm=0.001)
+    outcome = await loop.run(MoveOnce(DOWN))
+    assert not outcome.ok
+    assert outcome.trip is not None
+    assert outcome.trip.limit == "max_moment_nm"
+    assert outcome.reason.startswith("safety stop: max_moment_nm")
+    assert cell.sampler.phase is Phase.DONE
+    assert 1.0 < -cell.tcp_offset_mm[2] < 8.0  # stopped after the contact, before the end
+    truth = cell.truth_at(outcome.trip.t_s)
+    assert str(truth.state) == "V/F"
+
+
+async def test_a_sensor_gone_silent_is_a_safety_stop(scenario):
+    cell = SimCell(scenario)
+    loop = loop_on(cell)
+
+    def cut(context: TickContext) -> None:
+        if context.now_s > 0.5:
+            cell.silence("ft")
+
+    loop.add_listener(cut)
+    outcome = await loop.run(MoveOnce(DOWN))
+    assert outcome.trip is not None
+    assert outcome.trip.limit == "ft_max_age_s"
+    assert 0.5 < outcome.trip.t_s < 0.6
+    assert cell.sampler.phase is Phase.DONE
+
+
+async def test_cancelling_a_run_stops_the_robot_before_it_ends(scenario):
+    cell = SimCell(scenario)
+    loop = loop_on(cell)
+    later = asyncio.Event()
+    loop.add_listener(lambda context: later.set() if context.now_s >= 0.8 else None)
+    run = asyncio.ensure_future(loop.run(MoveOnce(DOWN)))
+    await later.wait()
+    run.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await run
+    assert cell.sampler.phase is Phase.DONE
+    assert 1.0 < -cell.tcp_offset_mm[2] < 4.0  # 0.8 s at up to 4 mm/s, and the ramp
+    assert cell.sampler.speed == 0.0
