@@ -77,7 +77,9 @@ async def measure(args: argparse.Namespace, port: int) -> dict[str, object]:
         "seconds": elapsed,
         "samples": after.received - before.received,
         "achieved_rate_hz": (after.received - before.received) / elapsed,
-        "request_to_sample": after.latency.as_ms(),
+        # poll mode only: streaming, the driver's latency is the hub's stamp to the sample,
+        # the same as frame_to_sample here
+        "request_to_sample": after.latency.as_ms() if config.mode == "poll" else {},
         "frame_to_sample": percentiles_ms(in_driver),
         "frame_to_consumer": percentiles_ms(at_consumer),
         "interval": after.interval.as_ms(),
