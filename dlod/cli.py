@@ -48,6 +48,8 @@ def _parser(*, with_probes: bool) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"dlod {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_detect(commands)
+    _add_check(commands)
+    _add_schema(commands)
     _add_probe(commands, with_probes)
     return parser
 
@@ -135,6 +137,89 @@ def _detect(args: argparse.Namespace) -> int:
         from dlod.detect.plot import plot_run
 
         plot_run(run, args.plot, title=str(args.signal))
+    return 0
+
+
+def _add_check(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    check = commands.add_parser(
+        "check",
+        help="validate a task file and check it against the graph and the cell; moves nothing",
+        description=(
+            "Validate a task file (JSON) and check it statically: every step's transition in "
+            "the contact-state graph, the named primitives, the speeds and travels against the "
+            "task's and the cell's limits. Problems go to stderr as FILE:LINE:COLUMN: lines; "
+            "exit 0 if the task may run (warnings allowed), 2 if not."
+        ),
+    )
+    check.add_argument("task", type=Path, metavar="TASK.json")
+    check.add_argument(
+        "--config",
+        type=Path,
+        metavar="CELL.toml",
+        help="the cell file whose limits apply (default: the task's cell.config, if any)",
+    )
+    check.set_defaults(handler=_check)
+
+
+def _check(args: argparse.Namespace) -> int:
+    from dlod.errors import TaskFileError
+    from dlod.skills.check import check_file, describe
+
+    try:
+        report = check_file(args.task, args.config)
+    except TaskFileError as error:
+        for line, column, message in error.errors:
+            sys.stderr.write(f"{error.path}:{line}:{column}: error: {message}\n")
+        _summary(len(error.errors), 0)
+        return EXIT_INPUT_ERROR
+    for line, column, finding in report.located():
+        sys.stderr.write(f"{args.task}:{line}:{column}: {finding}\n")
+    errors, warnings = len(report.errors), len(report.warnings)
+    if errors:
+        _summary(errors, warnings)
+        return EXIT_INPUT_ERROR
+    task = report.task.model
+    limits = report.cell.source if report.cell is not None else "no cell file (--config)"
+    extra = f", {warnings} warning{'s' * (warnings != 1)}" if warnings else ""
+    steps = len(task.steps)
+    sys.stdout.write(
+        f"{args.task}: ok{extra}: cell {task.cell.name!r}, {steps} step{'s' * (steps != 1)}, "
+        f"limits of {limits}\n"
+    )
+    for row in describe(task):
+        sys.stdout.write(row + "\n")
+    return 0
+
+
+def _summary(errors: int, warnings: int) -> None:
+    text = f"{errors} error{'s' * (errors != 1)}"
+    if warnings:
+        text += f", {warnings} warning{'s' * (warnings != 1)}"
+    sys.stderr.write(f"dlod check: {text}: the task must not run\n")
+
+
+def _add_schema(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    schema = commands.add_parser(
+        "schema",
+        help="print the JSON Schema of task files",
+        description="Print the JSON Schema (draft 2020-12) of task files, for editors and tools.",
+    )
+    schema.add_argument("--output", type=Path, metavar="FILE", help="write it here instead")
+    schema.set_defaults(handler=_schema)
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from dlod.errors import OutputError
+    from dlod.skills.task import TaskFile
+
+    text = json.dumps(TaskFile.model_json_schema(), indent=2, ensure_ascii=False) + "\n"
+    if args.output is None:
+        sys.stdout.write(text)
+        return 0
+    try:
+        args.output.write_text(text, encoding="utf-8")
+    except OSError as error:
+        raise OutputError(args.output, error.strerror or str(error)) from None
     return 0
 
 

@@ -11,6 +11,8 @@ built-in exception a caller would naturally catch (``ValueError``)::
      |    +-- ConfigError            a config or parameter file is invalid (.path, .key)
      |    +-- ContactExpressionError a contact-set expression does not parse (.text, .column)
      |    +-- UnknownFeatureError    (also KeyError): no feature of that name (.name, .known)
+     |    +-- TaskFileError          a task file is malformed, invalid or inconsistent (.path,
+     |                               .errors: every problem as (line, column, message))
      +-- MissingExtraError           (also ImportError): an optional package is not installed
      +-- OutputError                 a result cannot be written (.path)
      +-- DeviceError                 a robot, sensor or camera misbehaves (.device)
@@ -103,6 +105,23 @@ class UnknownFeatureError(InputError, KeyError):
 
     def __str__(self) -> str:
         return str(self.args[0])  # not KeyError's repr of the message
+
+
+class TaskFileError(InputError):
+    """A task file that must not run: every problem found, each at its line and column.
+
+    ``errors`` holds ``(line, column, message)`` (1-based, columns in characters); ``str()`` is
+    one ``FILE:LINE:COLUMN: message`` line per problem, the form editors and CI logs link.
+    """
+
+    def __init__(self, path: Path | str, errors: Iterable[tuple[int, int, str]]) -> None:
+        self.path = Path(path)
+        self.errors = list(errors)
+        if not self.errors:
+            raise ValueError("a TaskFileError needs at least one error")
+        super().__init__(
+            "\n".join(f"{self.path}:{line}:{column}: {text}" for line, column, text in self.errors)
+        )
 
 
 class MissingExtraError(DlodError, ImportError):

@@ -1,0 +1,485 @@
+"""The task file's model: a cell, a workpiece, named obstacles, an initial state and steps.
+
+A task is the paper's sequence of contact states (section 2.3) written as sensori-motor
+primitives (section 4.1): each step takes the workpiece from its initial state A (the previous
+step's final state, or the task's ``initial_state``) to its final state E, given as a
+contact-set expression (``dlod.contact.parse_contact_expression``)::
+
+    {
+        "version": 1,
+        "cell": {"name": "groove-cell", "config": "../cell.toml"},
+        "workpiece": {"material": "hose", "length_mm": 300, "diameter_mm": 6},
+        "obstacles": [
+            {"name": "groove", "kind": "groove", "primitives": [{"name": "E1", "type": "E"}]}
+        ],
+        "initial_state": "N",
+        "steps": [
+            {
+                "skill": "establish_contact",
+                "direction": [0, 0, -1],
+                "speed_mm_s": 2,
+                "max_travel_mm": 20,
+                "detect": {"features": ["ft.M_abs"], "preset": "hose"},
+                "expect": "E/E1",
+            }
+        ],
+    }
+
+``steps`` is a union discriminated on ``skill``; every model forbids unknown keys and is
+frozen. Units are in the field names (mm, mm/s, deg, s, N, N·m); directions are in the robot's
+base frame. Field constraints are absolute sanity bounds; the cell's own limits and the
+task's ``limits`` are applied by :mod:`dlod.skills.check`, which also checks the sequence
+against the transition graph. A TaskFile that validates is well formed; only a checked one
+may run.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from typing import Annotated, Literal
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    PlainSerializer,
+    PlainValidator,
+    ValidationInfo,
+    WithJsonSchema,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from dlod.contact import ContactExpression, NoContact, parse_contact_expression
+from dlod.control.trajectory import LinearMove
+from dlod.detect.config import DetectorConfig, load_detector_config
+from dlod.detect.params import MAX_WINDOW, OscillationParams, SlopeChangeParams
+from dlod.errors import ConfigError, ContactExpressionError
+from dlod.features.names import FEATURES
+
+TASK_FILE_VERSION = 1
+
+MAX_SPEED_MM_S = 250.0
+"""At 250 mm/s a move covers 2.5 mm per 10 ms control tick: a transition found k + eps_search
+ticks late would be centimetres late. Guarded moves on DLOs run at a few mm/s."""
+MAX_ACCEL_MM_S2 = 2000.0
+MAX_TRAVEL_MM = 1000.0
+"""Longer than any single guarded move in a cell the size of a KUKA KR 15's reach."""
+MAX_ANGLE_DEG = 180.0
+MAX_SPEED_DEG_S = 90.0
+MAX_ACCEL_DEG_S2 = 1000.0
+MAX_STEP_S = 600.0
+"""A step that takes ten minutes is a mistake, not a slow move."""
+MAX_FORCE_N = 500.0
+"""Far above what a hose or a ruler pushes; the F/T sensor's range is the real bound."""
+MAX_MOMENT_NM = 50.0
+MAX_STEPS = 1000
+MAX_FEATURES = 8
+DEFAULT_ACCEL_MM_S2 = 50.0
+"""At 2 mm/s the move reaches its speed after 0.04 s and 0.04 mm."""
+DEFAULT_ACCEL_DEG_S2 = 20.0
+
+_NAME = r"^[A-Za-z_][A-Za-z0-9_-]*$"  # a body name of a contact expression (groove.E1)
+_PRIMITIVE = r"^[VEF][0-9]+$"  # a named primitive: its kind, then its number (E1, F2)
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(
+        extra="forbid",
+        frozen=True,
+        strict=True,
+        allow_inf_nan=False,
+        use_attribute_docstrings=True,
+    )
+
+
+def _expression(value: object) -> ContactExpression:
+    if isinstance(value, ContactExpression):
+        return value
+    if not isinstance(value, str):
+        raise PydanticCustomError("contact_expression_type", "a contact expression is a string")
+    try:
+        return parse_contact_expression(value)
+    except ContactExpressionError as error:
+        message = str(error).partition(" at column ")[0]
+        raise PydanticCustomError(
+            "contact_expression",
+            "{message} at column {column} of {text}",
+            {"message": message, "column": error.column + 1, "text": repr(value)},
+        ) from None
+
+
+ContactExpr = Annotated[
+    ContactExpression,
+    PlainValidator(_expression),
+    PlainSerializer(str, return_type=str),
+    WithJsonSchema(
+        {
+            "type": "string",
+            "description": "a contact-set expression: N, contacts such as E/E1 or "
+            "V/groove.F2, & (and, binds tighter), | (or), parentheses",
+            "examples": ["N", "E/E1", "E/E1 & (E/E2 | E/E3)"],
+        }
+    ),
+]
+"""A contact-set expression, parsed on validation and written back as its text."""
+
+
+def _known_feature(name: str) -> str:
+    if name not in FEATURES:
+        close = difflib.get_close_matches(name, FEATURES, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(FEATURES)}"
+        raise PydanticCustomError(
+            "unknown_feature",
+            "unknown feature {name}{hint}",
+            {
+                "name": repr(name),
+                "hint": hint,
+            },
+        )
+    return name
+
+
+FeatureName = Annotated[
+    str,
+    AfterValidator(_known_feature),
+    WithJsonSchema({"type": "string", "enum": list(FEATURES)}),
+]
+"""A feature of the registry ``dlod.features.names`` (``ft.M_abs``, ``vision.g``, ...)."""
+
+
+def _unit_vector(direction: tuple[float, float, float]) -> tuple[float, float, float]:
+    norm = math.sqrt(sum(c * c for c in direction))
+    if not norm > 1e-9:
+        raise PydanticCustomError(
+            "zero_direction", "a direction needs a length, not {value}", {"value": list(direction)}
+        )
+    x, y, z = (c / norm for c in direction)
+    return (x, y, z)
+
+
+Direction = Annotated[tuple[float, float, float], AfterValidator(_unit_vector)]
+"""[x, y, z] in the robot's base frame; normalised on validation (any length but zero)."""
+
+SpeedMmS = Annotated[float, Field(gt=0, le=MAX_SPEED_MM_S)]
+AccelMmS2 = Annotated[float, Field(gt=0, le=MAX_ACCEL_MM_S2)]
+TravelMm = Annotated[float, Field(gt=0, le=MAX_TRAVEL_MM)]
+Seconds = Annotated[float, Field(gt=0, le=MAX_STEP_S)]
+StepName = Annotated[str, Field(min_length=1, max_length=80, pattern=r"^[^\x00-\x1f]*$")]
+
+
+class Detect(_Model):
+    """Which features to watch during a move and how to detect a transition in them."""
+
+    features: list[FeatureName] = Field(min_length=1, max_length=MAX_FEATURES)
+    """Feature names (``dlod.features.names``), e.g. ``ft.M_abs``, ``vision.g``; each gets its
+    own detectors, with the same parameters."""
+    combine: Literal["either", "both"] = "either"
+    """``either``: the first detection on any feature is the transition; ``both``: every
+    feature must detect one, all within ``window_s`` of each other."""
+    window_s: float = Field(0.5, gt=0, le=10)
+    """s: with ``combine = both``, the longest time between the first and the last feature's
+    detection of one transition."""
+    start_after_mm: float = Field(0.0, ge=0, le=MAX_TRAVEL_MM)
+    """mm of travel along the move before detection starts (paper 5.2: detection only where the
+    transition is expected, never while starting or stopping). Detection also waits for the
+    move to reach its cruise speed."""
+    preset: Literal["hose", "ruler"] | None = None
+    """The paper's Figure 12 slope-change parameters (on |M| in N·m at 10 ms); or ``slope``."""
+    slope: SlopeChangeParams | None = None
+    """Explicit slope-change (L) parameters, in the unit of the features; instead of ``preset``."""
+    oscillation: OscillationParams | None = None
+    """Oscillation (P) parameters; without them there is no oscillation detector."""
+    smoothing: int = Field(1, ge=1, le=MAX_WINDOW)
+    """Samples of a moving average over each feature before detection; 1 = none."""
+
+    @model_validator(mode="after")
+    def _detectors(self) -> Detect:
+        if self.preset is not None and self.slope is not None:
+            raise ValueError("give preset or slope, not both")
+        if self.preset is None and self.slope is None and self.oscillation is None:
+            raise ValueError("no detector: give preset, slope or oscillation")
+        if len(set(self.features)) != len(self.features):
+            raise ValueError("a feature is listed twice")
+        try:
+            self.detector_config()
+        except ConfigError as error:
+            raise ValueError(str(error)) from None
+        return self
+
+    def detector_config(self) -> DetectorConfig:
+        """The detectors' parameters for each feature (preset or explicit, and the smoothing)."""
+        slope = self.slope
+        if slope is None and self.preset is not None:
+            slope = load_detector_config(None, preset=self.preset, smoothing=self.smoothing).slope
+        return DetectorConfig(slope, self.oscillation, self.smoothing)
+
+
+class EstablishContact(_Model):
+    """A guarded linear move from N (or any stable state) until one new contact: E."""
+
+    skill: Literal["establish_contact"]
+    name: StepName | None = None
+    """For reports and the log; unique within the task."""
+    direction: Direction
+    """Unit vector, base frame."""
+    speed_mm_s: SpeedMmS
+    """mm/s: cruise speed along ``direction``."""
+    accel_mm_s2: AccelMmS2 = DEFAULT_ACCEL_MM_S2
+    """mm/s²: acceleration at the start and braking at the planned end."""
+    max_travel_mm: TravelMm
+    """mm along ``direction``: the move ends here at the latest (a failed step if E is not
+    reached by then)."""
+    detect: Detect
+    expect: ContactExpr
+    """The final state E, e.g. ``E/E1``."""
+    timeout_s: Seconds | None = None
+    """s: the step fails after this; None: the runner bounds it by the move's duration."""
+
+    def linear_move(self) -> LinearMove:
+        """The guarded move (direction, speed, acceleration, travel)."""
+        return LinearMove(
+            direction=self.direction,
+            speed_mm_s=self.speed_mm_s,
+            accel_mm_s2=self.accel_mm_s2,
+            max_travel_mm=self.max_travel_mm,
+        )
+
+
+class MoveUntil(_Model):
+    """A guarded linear move that keeps a contact set until a transition to E."""
+
+    skill: Literal["move_until"]
+    name: StepName | None = None
+    """For reports and the log; unique within the task."""
+    keep: ContactExpr
+    """Must hold throughout the move (and in A and E), e.g. ``E/E1``; losing it fails the step."""
+    direction: Direction
+    """Unit vector, base frame."""
+    speed_mm_s: SpeedMmS
+    """mm/s: cruise speed along ``direction``."""
+    accel_mm_s2: AccelMmS2 = DEFAULT_ACCEL_MM_S2
+    """mm/s²: acceleration at the start and braking at the planned end."""
+    max_travel_mm: TravelMm
+    """mm along ``direction``: the move ends here at the latest."""
+    detect: Detect
+    expect: ContactExpr
+    """The final state E, e.g. ``E/E1 & (E/E2 | E/E3)``."""
+    timeout_s: Seconds | None = None
+    """s: the step fails after this; None: the runner bounds it by the move's duration."""
+
+    def linear_move(self) -> LinearMove:
+        """The guarded move (direction, speed, acceleration, travel)."""
+        return LinearMove(
+            direction=self.direction,
+            speed_mm_s=self.speed_mm_s,
+            accel_mm_s2=self.accel_mm_s2,
+            max_travel_mm=self.max_travel_mm,
+        )
+
+
+class Rotate(_Model):
+    """A reorientation: turn the gripper about the vertical tool axis z, without detection."""
+
+    skill: Literal["rotate"]
+    name: StepName | None = None
+    """For reports and the log; unique within the task."""
+    angle_deg: float = Field(ge=-MAX_ANGLE_DEG, le=MAX_ANGLE_DEG)
+    """deg about tool z (vertical), right-handed: positive turns counter-clockwise seen from
+    above when tool z points up. Not 0."""
+    speed_deg_s: float = Field(gt=0, le=MAX_SPEED_DEG_S)
+    """deg/s: cruise angular speed."""
+    accel_deg_s2: float = Field(DEFAULT_ACCEL_DEG_S2, gt=0, le=MAX_ACCEL_DEG_S2)
+    """deg/s²: angular acceleration and braking."""
+    expect: ContactExpr | None = None
+    """The state after the turn; None: unchanged (E = A)."""
+    timeout_s: Seconds | None = None
+    """s: the step fails after this; None: the runner bounds it by the turn's duration."""
+
+    @model_validator(mode="after")
+    def _turns(self) -> Rotate:
+        if self.angle_deg == 0:
+            raise ValueError("angle_deg is 0: the step would do nothing")
+        return self
+
+
+class Retreat(_Model):
+    """Move a fixed distance, usually away from every obstacle, back to N (or to ``expect``)."""
+
+    skill: Literal["retreat"]
+    name: StepName | None = None
+    """For reports and the log; unique within the task."""
+    direction: Direction
+    """Unit vector, base frame."""
+    distance_mm: TravelMm
+    """mm along ``direction``: the whole retreat (it is not ended by a detection)."""
+    speed_mm_s: SpeedMmS
+    """mm/s: cruise speed."""
+    accel_mm_s2: AccelMmS2 = DEFAULT_ACCEL_MM_S2
+    """mm/s²: acceleration and braking."""
+    detect: Detect | None = None
+    """Optional: detections are reported (the contacts leaving), they do not stop the move."""
+    expect: ContactExpr = Field(default_factory=NoContact)
+    """The state after the retreat; N unless given."""
+    timeout_s: Seconds | None = None
+    """s: the step fails after this; None: the runner bounds it by the move's duration."""
+
+    def linear_move(self) -> LinearMove:
+        """The move (``max_travel_mm`` is ``distance_mm``)."""
+        return LinearMove(
+            direction=self.direction,
+            speed_mm_s=self.speed_mm_s,
+            accel_mm_s2=self.accel_mm_s2,
+            max_travel_mm=self.distance_mm,
+        )
+
+
+class WaitStable(_Model):
+    """Hold still until the features settle (after a spontaneous transition, an oscillation)."""
+
+    skill: Literal["wait_stable"]
+    name: StepName | None = None
+    """For reports and the log; unique within the task."""
+    max_peak_to_peak: dict[FeatureName, Annotated[float, Field(gt=0)]] = Field(
+        min_length=1, max_length=MAX_FEATURES
+    )
+    """Per feature, in its unit (``dlod.features.names``): stable once its peak-to-peak over the
+    last ``settle_s`` is at most this, for every feature listed."""
+    settle_s: float = Field(gt=0, le=60)
+    """s: the window over which the features must stay within their band."""
+    timeout_s: Seconds
+    """s: the step fails if the features have not settled by then (longer than settle_s)."""
+    expect: ContactExpr | None = None
+    """The state after the wait; None: unchanged (E = A). Nothing moves, so E must hold in A."""
+
+
+AnyStep = EstablishContact | MoveUntil | Rotate | Retreat | WaitStable
+Step = Annotated[AnyStep, Field(discriminator="skill")]
+"""One sensori-motor primitive of a task, chosen by its ``skill``."""
+
+SKILLS = ("establish_contact", "move_until", "rotate", "retreat", "wait_stable")
+
+
+class Cell(_Model):
+    """The cell the task is written for."""
+
+    name: str = Field(min_length=1, max_length=80, pattern=_NAME)
+    """The cell's name, for reports and the log."""
+    config: str | None = Field(None, min_length=1)
+    """Path of the cell file (TOML), relative to the task file; ``dlod check --config``
+    overrides it."""
+
+
+_Width = Annotated[float, Field(gt=0, le=500)]
+_Thickness = Annotated[float, Field(gt=0, le=100)]
+
+
+class Workpiece(_Model):
+    """The DLO: its material and size (the paper's section 5.2 materials)."""
+
+    material: Literal["hose", "wire", "ruler"]
+    """``hose`` (pneumatic, polyurethane), ``wire`` (spring steel) or ``ruler`` (spring-steel
+    strip)."""
+    length_mm: float = Field(gt=0, le=5000)
+    """mm: free length from the gripper to the free end."""
+    diameter_mm: float | None = Field(None, gt=0, le=100)
+    """mm: outer diameter of a hose or wire."""
+    inner_diameter_mm: float | None = Field(None, gt=0, le=100)
+    """mm: inner diameter of a hose (optional)."""
+    section_mm: tuple[_Width, _Thickness] | None = None
+    """mm: [width, thickness] of a ruler's rectangular cross section, e.g. [18, 0.5]."""
+
+    @model_validator(mode="after")
+    def _size(self) -> Workpiece:
+        if self.material == "ruler":
+            if self.section_mm is None or self.diameter_mm is not None:
+                raise ValueError("a ruler has a section_mm [width, thickness], not a diameter_mm")
+        elif self.diameter_mm is None or self.section_mm is not None:
+            raise ValueError(f"a {self.material} has a diameter_mm, not a section_mm")
+        if self.inner_diameter_mm is not None:
+            if self.material != "hose":
+                raise ValueError(f"only a hose has an inner_diameter_mm, not a {self.material}")
+            if self.diameter_mm is not None and self.inner_diameter_mm >= self.diameter_mm:
+                raise ValueError("inner_diameter_mm must be less than diameter_mm")
+        return self
+
+
+_PRIMITIVE_KINDS = {"V": "a vertex (V)", "E": "an edge (E)", "F": "a face (F)"}
+
+
+_PRIMITIVE_KINDS = {"V": "a vertex (V)", "E": "an edge (E)", "F": "a face (F)"}
+
+
+class Primitive(_Model):
+    """A named primitive of an obstacle, as contact expressions name it (``E1`` in ``E/E1``)."""
+
+    name: str = Field(pattern=_PRIMITIVE)
+    """Its kind letter, then its number: ``E1``, ``F2``, ``V3``."""
+    type: Literal["V", "E", "F"]
+    """Vertex, edge or face; the name's first letter."""
+
+    @field_validator("type")
+    @classmethod
+    def _name_says_type(cls, value: str, info: ValidationInfo) -> str:
+        name = info.data.get("name")
+        if isinstance(name, str) and name[:1] != value:
+            raise ValueError(f"{name} names {_PRIMITIVE_KINDS[name[0]]}, but its type is {value}")
+        return value
+
+
+class Obstacle(_Model):
+    """A rigid obstacle (convex parts) and the primitives the task names."""
+
+    name: str = Field(min_length=1, max_length=80, pattern=_NAME)
+    """The body name, as in ``E/groove.E1`` and in the recognised contacts."""
+    kind: Literal["groove", "box", "wedge", "pyramid", "hull"]
+    """Its shape: the paper's U-groove, or one convex box, wedge, pyramid or hull."""
+    primitives: list[Primitive] = Field(min_length=1)
+    """The primitives the steps may name."""
+
+
+class Limits(_Model):
+    """The task's own limits, each at most the cell's (checked by ``dlod check``)."""
+
+    max_speed_mm_s: SpeedMmS | None = None
+    """mm/s: the fastest any step may move the TCP."""
+    max_force_n: float | None = Field(None, gt=0, le=MAX_FORCE_N)
+    """N: |F| (tared) that stops the robot whatever the step does."""
+    max_moment_nm: float | None = Field(None, gt=0, le=MAX_MOMENT_NM)
+    """N·m: |M| (tared) that stops the robot whatever the step does."""
+    max_travel_mm: TravelMm | None = None
+    """mm: the longest travel of any one move (max_travel_mm, distance_mm)."""
+
+
+class TaskFile(_Model):
+    """A task: the workpiece taken from ``initial_state`` through ``steps``, one after another."""
+
+    model_config = ConfigDict(
+        json_schema_extra={"$schema": "https://json-schema.org/draft/2020-12/schema"},
+        title="dlod task file",
+    )
+
+    schema_uri: str | None = Field(None, alias="$schema")
+    """Ignored: lets an editor find the schema (``dlod schema --output task.schema.json``)."""
+    version: Literal[1]
+    """The task file format's version: 1."""
+    description: str | None = Field(None, max_length=2000)
+    """Free text for the operator."""
+    cell: Cell
+    workpiece: Workpiece
+    obstacles: list[Obstacle] = Field(min_length=1)
+    """Every obstacle the steps name, with its named primitives."""
+    initial_state: ContactExpr
+    """The state before the first step, usually ``N``."""
+    limits: Limits | None = None
+    """Optional limits below the cell's."""
+    steps: list[Step] = Field(min_length=1, max_length=MAX_STEPS)
+    """The primitives, in order; step k starts in step k - 1's final state."""
+
+
+def step_label(index: int, step: AnyStep) -> str:
+    """``step 3 'lower onto E1'`` (1-based), for reports."""
+    return f"step {index + 1}" + (f" {step.name!r}" if step.name else "")
