@@ -175,7 +175,7 @@ class CheckReport:
         chosen = self.findings if findings is None else findings
         rows = []
         for finding in chosen:
-            at = self.task.position(finding.pointer, at_key=_at_key(finding))
+            at = self.task.position(finding.pointer)
             rows.append((at.line, at.column, finding))
         return sorted(rows, key=lambda row: (row[0], row[1]))
 
@@ -301,10 +301,6 @@ def _patterns(expression: ContactExpression) -> Iterator[ContactPattern]:
     elif isinstance(expression, AllOf | AnyOf):
         for term in expression.terms:
             yield from _patterns(term)
-
-
-def _at_key(finding: Finding) -> bool:
-    return finding.message.startswith("duplicate")
 
 
 @dataclass(frozen=True)
@@ -582,6 +578,7 @@ class _Checker:
             return
         for j, feature in enumerate(detect.features):
             self._device(label, (*at, "features", j), feature)
+        self._units(label, at, detect)
         material = self.task.workpiece.material
         if (
             detect.preset is not None

@@ -26,11 +26,12 @@ contact-set expression (``dlod.contact.parse_contact_expression``)::
     }
 
 ``steps`` is a union discriminated on ``skill``; every model forbids unknown keys and is
-frozen. Units are in the field names (mm, mm/s, deg, s, N, N·m); directions are in the robot's
-base frame. Field constraints are absolute sanity bounds; the cell's own limits and the
-task's ``limits`` are applied by :mod:`dlod.skills.check`, which also checks the sequence
-against the transition graph. A TaskFile that validates is well formed; only a checked one
-may run.
+frozen. Files are validated strictly (no "2" for 2, no 1 for true), Python callers laxly (a
+list for a direction). Units are in the field names (mm, mm/s, deg, s, N, N·m); directions are
+in the robot's base frame. Field constraints are absolute sanity bounds; the cell's own limits
+and the task's ``limits`` are applied by :mod:`dlod.skills.check`, which also checks the
+sequence against the transition graph. A TaskFile that validates is well formed; only a
+checked one may run.
 """
 
 from __future__ import annotations
@@ -90,7 +91,6 @@ class _Model(BaseModel):
     model_config = ConfigDict(
         extra="forbid",
         frozen=True,
-        strict=True,
         allow_inf_nan=False,
         use_attribute_docstrings=True,
     )
@@ -322,7 +322,7 @@ class Retreat(_Model):
     """mm/s²: acceleration and braking."""
     detect: Detect | None = None
     """Optional: detections are reported (the contacts leaving), they do not stop the move."""
-    expect: ContactExpr = Field(default_factory=NoContact)
+    expect: ContactExpr = Field(NoContact(), json_schema_extra={"default": "N"})
     """The state after the retreat; N unless given."""
     timeout_s: Seconds | None = None
     """s: the step fails after this; None: the runner bounds it by the move's duration."""

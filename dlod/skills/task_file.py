@@ -172,7 +172,7 @@ def parse_task(text: str, path: Path | str = "<task>") -> LoadedTask:
         where = error.position
         raise TaskFileError(path, [(where.line, where.column, error.message)]) from None
     try:
-        model = TaskFile.model_validate_json(text)
+        model = TaskFile.model_validate_json(text, strict=True)
     except ValidationError as error:
         located = sorted(_located(source, e) for e in error.errors(include_url=False))
         raise TaskFileError(path, [(p.line, p.column, m) for p, m in located]) from None
