@@ -20,6 +20,7 @@ from dlod.contact import (
     TransitionKind,
     parse_contact_expression,
 )
+from dlod.detect.params import OscillationParams, SlopeChangeParams
 from dlod.errors import InputError, TaskFileError
 from dlod.skills.check import (
     CellLimits,
@@ -331,6 +332,39 @@ def test_model_rules():
         assert any(message in m for _, _, m in _errors(_text(case))), message
 
 
+def test_detect_gives_the_detectors_parameters():
+    slope: dict[str, Any] = {
+        "k": 40,
+        "eps_search": 10,
+        "sigma_max": 1e-4,
+        "maxdev_max": 6,
+        "dm_ratio_min": 0.5,
+        "dm_min": 1e-5,
+    }
+    oscillation: dict[str, Any] = {"t_min": 3, "a_min": 0.002, "n_min": 3}
+    detect = {"features": ["ft.M_abs"], "slope": slope, "oscillation": oscillation}
+    step = parse_task(_text(_step(0, detect=detect))).model.steps[0]
+    config = step.detect.detector_config()  # type: ignore[union-attr]
+    assert config.slope == SlopeChangeParams(**slope)
+    assert config.oscillation == OscillationParams(**oscillation)
+    step = parse_task(_text(_step(0, detect={**_DETECT, "smoothing": 5}))).model.steps[0]
+    config = step.detect.detector_config()  # type: ignore[union-attr]
+    assert config.slope == SlopeChangeParams.hose(junction_margin=3)  # follows the smoothing
+    assert config.oscillation is None
+    assert config.smoothing == 5
+    move = step.linear_move()  # type: ignore[union-attr]
+    assert (move.speed_mm_s, move.max_travel_mm, move.direction) == (1, 10, (0, 0, -1))
+    bad = {**detect, "slope": {**slope, "k": 2}}
+    assert any("detect/slope/k" in m for _, _, m in _errors(_text(_step(0, detect=bad))))
+
+
+def test_contact_expressions_are_bounded():
+    deep = "(" * 9 + "E/E1" + ")" * 9
+    assert "nested deeper than 8" in _errors(_text(_step(0, expect=deep)))[0][2]
+    long = " | ".join(["E/E1"] * 60)
+    assert "more than 200 characters" in _errors(_text(_step(0, expect=long)))[0][2]
+
+
 # -- the static check --------------------------------------------------------------------------
 
 
@@ -425,8 +459,10 @@ def test_other_skills_rules():
 def test_an_unknown_or_ambiguous_primitive():
     findings = _findings(_step(0, expect="E/E7"))
     assert findings[0][1] == ("steps", 0, "expect")
-    assert "E/E7 names E7, which any obstacle does not declare" in findings[0][2]
+    assert "E/E7: no obstacle declares E7 (declared: groove.E1, groove.E2" in findings[0][2]
     assert "no obstacle 'box'" in _findings(_step(0, expect="E/box.E1"))[0][2]
+    qualified = _findings(_step(0, expect="E/groove.E9"))[0][2]
+    assert "obstacle 'groove' does not declare E9" in qualified
     task = _task()
     task["obstacles"].append(
         {"name": "box", "kind": "box", "primitives": [{"name": "E1", "type": "E"}]}
@@ -547,3 +583,13 @@ def test_schema_and_check_import_no_device_library():
         [sys.executable, "-c", check], capture_output=True, text=True, check=True, timeout=60
     )
     assert done.stderr.strip().endswith("[]")
+
+
+def test_the_readme_shows_what_dlod_check_prints(capsys, monkeypatch):
+    root = EXAMPLES.parent
+    readme = (root / "README.md").read_text()
+    command = "$ dlod check examples/tasks/hose_into_groove.json\n"
+    shown = readme[readme.index(command) + len(command) :].split("```")[0]
+    monkeypatch.chdir(root)
+    assert main(["check", "examples/tasks/hose_into_groove.json"]) == 0
+    assert capsys.readouterr().out == shown

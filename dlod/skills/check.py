@@ -420,18 +420,16 @@ class _Checker:
             else self._bodies.get(name, set())
         )
         if not bodies:
-            where = f"obstacle {pattern.body!r}" if pattern.body else "any obstacle"
             declared = sorted(
                 f"{body}.{p}"
                 for body, names in self._declared.items()
                 if not pattern.body or body == pattern.body
                 for p in names
             )
-            self._error(
-                at,
-                f"{what}: {pattern} names {name}, which {where} does not declare "
-                f"(declared: {', '.join(declared)})",
-            )
+            who = "no obstacle declares"
+            if pattern.body:
+                who = f"obstacle {pattern.body!r} does not declare"
+            self._error(at, f"{what}: {pattern}: {who} {name} (declared: {', '.join(declared)})")
             return None
         if len(bodies) > 1:
             choices = " or ".join(f"{pattern.dlo.value}/{b}.{name}" for b in sorted(bodies))

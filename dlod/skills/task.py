@@ -37,6 +37,7 @@ checked one may run.
 from __future__ import annotations
 
 import difflib
+import itertools
 import math
 from typing import Annotated, Literal
 
@@ -78,6 +79,10 @@ MAX_FORCE_N = 500.0
 """Far above what a hose or a ruler pushes; the F/T sensor's range is the real bound."""
 MAX_MOMENT_NM = 50.0
 MAX_STEPS = 1000
+MAX_EXPRESSION_CHARS = 200
+"""The paper's longest state, ``E/E1 & (E/E2 | E/E3)``, is 20 characters."""
+MAX_EXPRESSION_DEPTH = 8
+"""Bounds the expression parser's recursion (it is recursive descent)."""
 MAX_FEATURES = 8
 DEFAULT_ACCEL_MM_S2 = 50.0
 """At 2 mm/s the move reaches its speed after 0.04 s and 0.04 mm."""
@@ -101,6 +106,19 @@ def _expression(value: object) -> ContactExpression:
         return value
     if not isinstance(value, str):
         raise PydanticCustomError("contact_expression_type", "a contact expression is a string")
+    if len(value) > MAX_EXPRESSION_CHARS:
+        raise PydanticCustomError(
+            "contact_expression_size",
+            "a contact expression of more than {size} characters is not a state to wait for",
+            {"size": MAX_EXPRESSION_CHARS},
+        )
+    depth = max(itertools.accumulate(+(c == "(") - (c == ")") for c in value), default=0)
+    if depth > MAX_EXPRESSION_DEPTH:
+        raise PydanticCustomError(
+            "contact_expression_size",
+            "parentheses nested deeper than {depth} in a contact expression",
+            {"depth": MAX_EXPRESSION_DEPTH},
+        )
     try:
         return parse_contact_expression(value)
     except ContactExpressionError as error:
