@@ -460,7 +460,7 @@ def test_an_unknown_or_ambiguous_primitive():
     findings = _findings(_step(0, expect="E/E7"))
     assert findings[0][1] == ("steps", 0, "expect")
     assert "E/E7: no obstacle declares E7 (declared: groove.E1, groove.E2" in findings[0][2]
-    assert "no obstacle 'box'" in _findings(_step(0, expect="E/box.E1"))[0][2]
+    assert "declares no obstacle 'box' (groove)" in _findings(_step(0, expect="E/box.E1"))[0][2]
     qualified = _findings(_step(0, expect="E/groove.E9"))[0][2]
     assert "obstacle 'groove' does not declare E9" in qualified
     task = _task()
@@ -593,3 +593,11 @@ def test_the_readme_shows_what_dlod_check_prints(capsys, monkeypatch):
     monkeypatch.chdir(root)
     assert main(["check", "examples/tasks/hose_into_groove.json"]) == 0
     assert capsys.readouterr().out == shown
+
+
+def test_step_names_are_unique_and_any_text():
+    (finding,) = _findings(_step(1, name="onto E1"))
+    assert finding[1] == ("steps", 1, "name")
+    assert "step 2 'onto E1': step 1 has the same name" in finding[2]
+    (finding,) = _findings(_step(0, name="{a} {0}", expect="E/E9"))
+    assert finding[2].startswith("step 1 '{a} {0}': expect: E/E9: no obstacle declares E9")

@@ -335,7 +335,7 @@ class _Checker:
                 if step.name in names:
                     self._error(
                         (*at, "name"),
-                        f"{step_label(index, step)}: the name is that of step {names[step.name]}",
+                        f"{step_label(index, step)}: step {names[step.name]} has the same name",
                     )
                 names.setdefault(step.name, index + 1)
             state = self._step(index, step, state)
@@ -409,7 +409,9 @@ class _Checker:
         """The pattern with the body of its primitive filled in, if only one declares it."""
         if pattern.body and pattern.body not in self._declared:
             known = ", ".join(sorted(self._declared))
-            self._error(at, f"{what}: no obstacle {pattern.body!r} in {pattern} (known: {known})")
+            self._error(
+                at, f"{what}: {pattern}: the task declares no obstacle {pattern.body!r} ({known})"
+            )
             return None
         if not pattern.label:
             return pattern
@@ -452,14 +454,14 @@ class _Checker:
         if before is None or after is None:
             return after
         start = "the initial state" if index == 0 else f"the end of step {index}"
-        context = f"{label}: from {{a}} ({start})"
         if keep is not None:
             self._keep(label, (*at, "keep"), keep, before, after, start)
         for a in before:
             changes = [(e, self._change(a, e)) for e in after]
             problem = self._rule(step, a, changes)
             if problem is not None:
-                self._error(expect_at, f"{context.format(a=format_alternative(a))}: {problem}")
+                origin = f"from {format_alternative(a)} ({start})"
+                self._error(expect_at, f"{label}: {origin}: {problem}")
         return after
 
     def _keep(

@@ -6,7 +6,7 @@ or at the object that lacks a key. All problems are collected, not just the firs
 
     task = load_task("examples/tasks/hose_into_groove.json")  # raises TaskFileError
     task.model  # the TaskFile
-    task.source.position(("steps", 2, "speed_mm_s"))  # Position(line=41, column=21)
+    task.position(("steps", 1, "speed_mm_s"))  # Position(line=37, column=21)
 
 Why the position map is written here: Python's ``json`` reports a position only for syntax
 errors, and pydantic's errors give a path (``("steps", 2, "speed_mm_s")``), not a place in the
