@@ -300,14 +300,15 @@ class MoveUntil(_Model):
 
 
 class Rotate(_Model):
-    """A reorientation: turn the gripper about the vertical tool axis z, without detection."""
+    """A reorientation: turn the gripper about its vertical tool axis z through the TCP (the TCP
+    stays where it is), without detection."""
 
     skill: Literal["rotate"]
     name: StepName | None = None
     """For reports and the log; unique within the task."""
     angle_deg: float = Field(ge=-MAX_ANGLE_DEG, le=MAX_ANGLE_DEG)
-    """deg about tool z (vertical), right-handed: positive turns counter-clockwise seen from
-    above when tool z points up. Not 0."""
+    """deg about tool z (vertical), right-handed: seen from above, positive turns
+    counter-clockwise if tool z points up, clockwise if it points down. Not 0."""
     speed_deg_s: float = Field(gt=0, le=MAX_SPEED_DEG_S)
     """deg/s: cruise angular speed."""
     accel_deg_s2: float = Field(DEFAULT_ACCEL_DEG_S2, gt=0, le=MAX_ACCEL_DEG_S2)
@@ -317,11 +318,12 @@ class Rotate(_Model):
     timeout_s: Seconds | None = None
     """s: the step fails after this; None: the runner bounds it by the turn's duration."""
 
-    @model_validator(mode="after")
-    def _turns(self) -> Rotate:
-        if self.angle_deg == 0:
+    @field_validator("angle_deg")
+    @classmethod
+    def _turns(cls, angle_deg: float) -> float:
+        if angle_deg == 0:
             raise ValueError("angle_deg is 0: the step would do nothing")
-        return self
+        return angle_deg
 
 
 class Retreat(_Model):
