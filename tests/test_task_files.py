@@ -477,7 +477,9 @@ def test_an_unknown_or_ambiguous_primitive():
 def test_limits_above_the_cells_are_errors(tmp_path):
     cell = load_cell(CELL)  # 0.5 mm per 12 ms: 41.7 mm/s per axis, 100 mm in total
     assert cell.max_speed_mm_s == pytest.approx(41.667, rel=1e-3)
-    assert cell.devices == {"robot", "ft", "camera"}
+    assert cell.devices == {"robot", "ft", "camera", "control"}
+    assert cell.control is not None
+    assert cell.control.max_force_n == 20.0
     findings = _findings(_task(limits={"max_speed_mm_s": 50, "max_travel_mm": 200}), cell)
     assert [(f[1], f[0]) for f in findings] == [
         (("limits", "max_speed_mm_s"), Severity.ERROR),
@@ -485,9 +487,10 @@ def test_limits_above_the_cells_are_errors(tmp_path):
     ]
     assert "above the cell's 41.67 mm/s" in findings[0][2]
     fast = _step(1, speed_mm_s=60, direction=[1, 0, -1])  # 42.4 mm/s along x and z
-    (finding,) = [f for f in _findings(fast, cell) if f[0] is Severity.ERROR]
-    assert finding[1] == ("steps", 1, "speed_mm_s")
-    assert "42.43 mm/s along x" in finding[2]
+    control, axis = [f for f in _findings(fast, cell) if f[0] is Severity.ERROR]
+    assert control[1] == axis[1] == ("steps", 1, "speed_mm_s")
+    assert "60 mm/s is above the cell's [control] max_speed_mm_s 50" in control[2]
+    assert "42.43 mm/s along x" in axis[2]
     (finding,) = _findings(_step(1, speed_mm_s=3), CellLimits("cell", devices=frozenset()))[:1]
     assert "ft.M_abs needs the cell's [ft] section" in finding[2]
     turn = {"skill": "rotate", "angle_deg": 8, "speed_deg_s": 6}
@@ -496,6 +499,16 @@ def test_limits_above_the_cells_are_errors(tmp_path):
     assert any("8 deg is more than the cell's 5 deg" in m for m in messages)
     own = _task(limits={"max_speed_mm_s": 0.5})
     assert "1 mm/s is above limits/max_speed_mm_s 0.5" in _findings(own)[0][2]
+    strong = _findings(_task(limits={"max_force_n": 30, "max_moment_nm": 1}), cell)
+    assert [(f[1], f[2]) for f in strong] == [
+        (("limits", "max_force_n"), "limits/max_force_n: 30 N is above the cell's [control] "
+         "max_force_n 20 N"),
+    ]  # fmt: skip
+    turn_fast = {"skill": "rotate", "angle_deg": 2, "speed_deg_s": 25}
+    messages = [m for _, _, m in _findings(_task(steps=[*BASE["steps"], turn_fast]), cell)]
+    assert any(
+        "25 deg/s is above the cell's [control] max_yaw_speed_deg_s 20" in m for m in messages
+    )
 
 
 def test_gating_and_detection_windows_are_warnings():

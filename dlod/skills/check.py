@@ -58,6 +58,7 @@ from dlod.contact import (
     NoContact,
     TransitionGraph,
 )
+from dlod.control.safety import ControlConfig
 from dlod.errors import TaskFileError
 from dlod.features.names import FEATURES
 from dlod.skills.task import (
@@ -123,7 +124,9 @@ class CellLimits:
     max_total_deg: float | None = None
     """deg per axis from the start pose: ``max_total_deg``."""
     devices: frozenset[str] = frozenset(SECTIONS)
-    """The sections of the cell file: ``robot``, ``ft``, ``camera``."""
+    """The sections of the cell file: ``robot``, ``ft``, ``camera``, ``control``."""
+    control: ControlConfig | None = None
+    """The ``[control]`` section's safety limits: speed, travel per move, force, moment."""
 
 
 def load_cell(path: Path | str) -> CellLimits:
@@ -136,12 +139,18 @@ def load_cell(path: Path | str) -> CellLimits:
     document = read_toml(path)
     source = f"{os.path.normpath(path)} [robot]"
     devices = frozenset(document) & frozenset(SECTIONS)
+    control = (
+        validate(path, "control", document["control"], ControlConfig)
+        if "control" in document
+        else None
+    )
     if "robot" not in document:
-        return CellLimits(source=f"{os.path.normpath(path)} (no [robot] section)", devices=devices)
+        where = f"{os.path.normpath(path)} (no [robot] section)"
+        return CellLimits(source=where, devices=devices, control=control)
     robot = validate(path, "robot", document["robot"], RsiConfig)
     cycle_s = robot.cycle_ms / 1000
     if robot.correction == "axes":
-        return CellLimits(source=source, devices=devices)
+        return CellLimits(source=source, devices=devices, control=control)
     return CellLimits(
         source=source,
         max_speed_mm_s=robot.max_step_mm / cycle_s,
@@ -149,6 +158,7 @@ def load_cell(path: Path | str) -> CellLimits:
         max_speed_deg_s=robot.max_step_deg / cycle_s,
         max_total_deg=robot.max_total_deg,
         devices=devices,
+        control=control,
     )
 
 
@@ -374,6 +384,22 @@ class _Checker:
                     f"limits/{key}: {own:g} {unit} is above the cell's {cells:.4g} {unit} "
                     f"({cell.source})",
                 )
+        control = cell.control
+        if control is None:
+            return
+        safety = (
+            ("max_speed_mm_s", limits.max_speed_mm_s, control.max_speed_mm_s, "mm/s"),
+            ("max_travel_mm", limits.max_travel_mm, control.max_travel_mm, "mm"),
+            ("max_force_n", limits.max_force_n, control.max_force_n, "N"),
+            ("max_moment_nm", limits.max_moment_nm, control.max_moment_nm, "N·m"),
+        )
+        for key, own, cells, unit in safety:
+            if own is not None and own > cells:
+                self._error(
+                    ("limits", key),
+                    f"limits/{key}: {own:g} {unit} is above the cell's [control] {key} "
+                    f"{cells:g} {unit}",
+                )
 
     # -- states and transitions ------------------------------------------------------------
 
@@ -544,6 +570,13 @@ class _Checker:
         if own is not None and speed > own:
             self._error(at, f"{label}: {speed:g} mm/s is above limits/max_speed_mm_s {own:g}")
         cell = self.cell
+        control = cell.control if cell is not None else None
+        if control is not None and speed > control.max_speed_mm_s:
+            self._error(
+                at,
+                f"{label}: {speed:g} mm/s is above the cell's [control] max_speed_mm_s "
+                f"{control.max_speed_mm_s:g}",
+            )
         if cell is not None and cell.max_speed_mm_s is not None:
             axis, part = _largest(direction, speed)
             if part > cell.max_speed_mm_s:
@@ -561,6 +594,13 @@ class _Checker:
         if own is not None and travel > own:
             self._error(at, f"{label}: {travel:g} mm is above limits/max_travel_mm {own:g}")
         cell = self.cell
+        control = cell.control if cell is not None else None
+        if control is not None and travel > control.max_travel_mm:
+            self._error(
+                at,
+                f"{label}: {travel:g} mm is above the cell's [control] max_travel_mm "
+                f"{control.max_travel_mm:g}",
+            )
         if cell is not None and cell.max_total_mm is not None:
             axis, part = _largest(direction, travel)
             if part > cell.max_total_mm:
@@ -658,6 +698,13 @@ class _Checker:
         motion.angle_deg += step.angle_deg
         if cell is None:
             return
+        control = cell.control
+        if control is not None and step.speed_deg_s > control.max_yaw_speed_deg_s:
+            self._error(
+                (*at, "speed_deg_s"),
+                f"{label}: {step.speed_deg_s:g} deg/s is above the cell's [control] "
+                f"max_yaw_speed_deg_s {control.max_yaw_speed_deg_s:g}",
+            )
         if cell.max_speed_deg_s is not None and step.speed_deg_s > cell.max_speed_deg_s:
             self._error(
                 (*at, "speed_deg_s"),
