@@ -1,0 +1,97 @@
+"""The force/torque signature table: Table 2's counterpart for the wrist sensor, derived from
+the simulated plant.
+
+The paper gives no such table: "similar results as in Table 2 can be expected" (3.3). This one
+is what the project's plant shows, written by ``python bench/derive_ft_table.py --write`` (the
+block between the markers below; do not edit it by hand, rerun the script):
+
+- **Data**: every scenario of ``fakes.scenarios`` at its own speed, each once noise-free (the
+  paper's ideal sensor, 3.3) and with four seeds of white noise of the cell's F/T board
+  (``fakes.cell.PAPER_RESOLUTION``: about 0.15-0.2 N and 2e-5 N·m per component at 1 kHz).
+- **Features**: the control loop's F/T path (moving average of 10 samples, tare at rest,
+  |F| and |M|, a tick every 10 ms) with the detectors of
+  :data:`dlod.skills.recognition.FT_DETECTION` for the scenario's DLO: slope changes
+  L(a,b,c,d) on |M| (``M_abs``) and |F| (``F_abs``), oscillations P(s,w,q) on |M| (``M_abs:P``).
+- **Matching**: events whose change falls in an acceleration or braking of the gripper
+  (± 0.25 s) are dropped, as the recognizer is blanked there; an event belongs to a ground-truth
+  transition (``fakes.scenarios.ft_replay.truth_transitions``) when its change lies between the
+  transition's start and end ± 0.15 s.
+- **Generalisation**, element by element over every signature seen at that transition: the sign
+  if it was always the same, ``±1`` if it was non-zero with both signs, a letter (any) otherwise;
+  ``—`` if the column never had an event there (an event in it then contradicts the row, see
+  ``RecognitionConfig.absent_cells``).
+
+**Limits.** Each row comes from one scenario (N→V/F, N→E/E, N→E/F from several), one material
+and one speed: the V/F and ridge rows from the 1 mm spring-steel wire, the ceiling rows (E/F,
+most of E/V) from the hose, none from the ruler. One or two signatures per row are no
+statistics: a slower run, another DLO or friction may bend the curves otherwise (see
+docs/recognition.md for the held-out numbers). Element-wise generalisation forgets correlations
+(``(±1,±1,±1)`` was seen only as ``(-1,-1,1)`` and ``(1,1,-1)``). Under the cell's noise |F| is
+silent (0.05 N after the filter against contact forces of at most 0.03 N), so its column only
+helps a finer force sensor. N→V/F, N→E/E and N→E/F look alike (so the paper: "the same result
+is obtained for N→E/E or N→E/F"): only the step's expected state tells them apart. Transitions
+the scenarios produce only while the gripper brakes or between short moves are blanked and
+have no row (listed below); from their source state they are unexpected to the F/T sensor.
+"""
+
+from __future__ import annotations
+
+from dlod.contact.signatures import EventKind, SignatureTable
+
+FT_FEATURES = ("M_abs", "F_abs", "M_abs:P")
+"""|M| and |F| slope changes (L), |M| oscillations (P); streams in ``recognition.FT_STREAMS``."""
+FT_KINDS: dict[str, EventKind] = {"M_abs": "L", "F_abs": "L", "M_abs:P": "P"}
+
+# BEGIN DERIVED (bench/derive_ft_table.py --write)
+# 2026-12-15, commit c5f5dac + working-tree changes, noise-free and 4 noise seeds
+# Rows from (scenario runs):
+#   N→V/F: body-rises-to-end, end-lies-down, end-off-face, end-onto-face, end-slides-off-side,
+#       end-slides-over-front, end-slides-over-ridge
+#   V/F→N: end-off-face
+#   V/F→V/E→N: end-slides-off-side
+#   V/F→V/E→E/E: end-slides-over-front
+#   V/F→V/E→V/F: end-slides-over-ridge
+#   N→E/E: arch-onto-ceiling-edge, arch-past-ridge-end-onto-face, arch-rolls-under-face, body-
+#       off-ridge, body-onto-ridge, body-slides-off-ridge-end, body-slides-over-bend, groove-
+#       insertion, ridge-runs-out-at-end, ridge-runs-out-onto-face
+#   E/E→N: body-off-ridge
+#   E/E→V/E→N: ridge-runs-out-at-end
+#   E/E→V/E→V/F: ridge-runs-out-onto-face
+#   E/E→E/V→N: body-slides-off-ridge-end
+#   E/E→E/V→E/E: body-slides-over-bend
+#   N→E/F: arch-from-face-over-ridge-end, arch-off-ceiling, arch-off-point, arch-onto-ceiling,
+#       arch-over-point, arch-rolls-to-edge
+#   E/F→N: arch-off-ceiling
+#   E/E→E/F: arch-rolls-under-face
+#   E/F→E/E: arch-rolls-to-edge
+#   E/F→E/V→E/F: arch-over-point
+#   E/F→E/V→N: arch-off-point
+# Left out:
+#   V/F→E/F: seen 10x, never detected
+#   E/E→E/V→E/F: seen 5x, never detected
+#   E/F→V/F: seen 5x, never detected
+#   E/F→E/V→E/E: seen 5x, never detected
+FT_TABLE = SignatureTable.parse(
+    FT_FEATURES,
+    kinds=FT_KINDS,
+    text="""
+N→V/F       | (0,0,1,1)    | (0,0,1,1)    | —            # 35/35 detected
+N→E/E       | (0,0,1,1)    | (0,0,1,1)    | —            # 47/50 detected
+N→E/F       | (0,0,1,1)    | (0,0,1,1)    | —            # 30/30 detected
+V/F→N       | (0,-1,0,1)   | (0,-1,0,1)   | —            # 5/5 detected
+V/F→V/E→N   | —            | —            | (-1,-1,1)    # 5/5 detected
+V/F→V/E→V/F | (0,1,-1,-1)  | (-1,1,-1,-1) | —            # 5/5 detected
+V/F→V/E→E/E | (0,0,-1,-1)  | (0,0,-1,-1)  | —            # 5/5 detected
+E/E→N       | (0,-1,0,1)   | (0,-1,0,1)   | —            # 5/5 detected
+E/E→E/F     | —            | (0,0,0,-1)   | —            # 1/5 detected
+E/E→V/E→N   | —            | —            | (-1,-1,q)    # 5/5 detected
+E/E→V/E→V/F | (0,0,-1,-1)  | (0,0,-1,-1)  | —            # 5/5 detected
+E/E→E/V→N   | —            | —            | (±1,±1,±1)   # 5/5 detected
+E/E→E/V→E/E | (0,0,-1,-1)  | —            | —            # 5/5 detected
+E/F→N       | (0,-1,c,1)   | —            | —            # 5/5 detected
+E/F→E/E     | (0,1,1,1)    | —            | —            # 1/5 detected
+E/F→E/V→N   | (0,-1,c,1)   | —            | (s,1,q)      # 5/5 detected
+E/F→E/V→E/F | (0,b,c,±1)   | (0,-1,-1,1)  | —            # 5/5 detected
+""",
+)
+# END DERIVED
