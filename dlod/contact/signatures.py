@@ -66,8 +66,9 @@ class SignPattern:
         return not self.elements
 
     def matches(self, signature: Sequence[int]) -> bool:
-        """Whether the signature fits; letters bind to the first value they meet."""
-        if len(signature) != len(self.elements):
+        """Whether the signature fits; letters bind to the first value they meet; never for
+        ``—``."""
+        if self.absent or len(signature) != len(self.elements):
             return False
         bound: dict[str, int] = {}
         for element, value in zip(self.elements, signature, strict=True):
@@ -84,7 +85,7 @@ class SignPattern:
         return True
 
     def signatures(self) -> Iterator[Signature]:
-        """Every signature the pattern matches."""
+        """Every signature the pattern matches (none for ``—``)."""
         for candidate in itertools.product(SIGNS, repeat=len(self.elements)):
             if self.matches(candidate):
                 yield candidate
