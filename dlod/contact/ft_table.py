@@ -43,7 +43,7 @@ FT_FEATURES = ("M_abs", "F_abs", "M_abs:P")
 FT_KINDS: dict[str, EventKind] = {"M_abs": "L", "F_abs": "L", "M_abs:P": "P"}
 
 # BEGIN DERIVED (bench/derive_ft_table.py --write)
-# 2026-12-15, commit c5f5dac + working-tree changes, noise-free and 4 noise seeds
+# 2026-12-15, commit b2b13a3, noise-free and 4 noise seeds
 # Rows from (scenario runs):
 #   N→V/F: body-rises-to-end, end-lies-down, end-off-face, end-onto-face, end-slides-off-side,
 #       end-slides-over-front, end-slides-over-ridge
@@ -51,9 +51,9 @@ FT_KINDS: dict[str, EventKind] = {"M_abs": "L", "F_abs": "L", "M_abs:P": "P"}
 #   V/F→V/E→N: end-slides-off-side
 #   V/F→V/E→E/E: end-slides-over-front
 #   V/F→V/E→V/F: end-slides-over-ridge
-#   N→E/E: arch-onto-ceiling-edge, arch-past-ridge-end-onto-face, arch-rolls-under-face, body-
-#       off-ridge, body-onto-ridge, body-slides-off-ridge-end, body-slides-over-bend, groove-
-#       insertion, ridge-runs-out-at-end, ridge-runs-out-onto-face
+#   N→E/E: arch-onto-ceiling-edge, arch-past-ridge-end-onto-face, arch-rolls-under-face,
+#       body-off-ridge, body-onto-ridge, body-slides-off-ridge-end, body-slides-over-bend,
+#       groove-insertion, ridge-runs-out-at-end, ridge-runs-out-onto-face
 #   E/E→N: body-off-ridge
 #   E/E→V/E→N: ridge-runs-out-at-end
 #   E/E→V/E→V/F: ridge-runs-out-onto-face
