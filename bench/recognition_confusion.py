@@ -40,7 +40,7 @@ import datetime
 import importlib.util
 import math
 from collections import Counter, defaultdict
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -85,11 +85,12 @@ class Tally:
 
     cells: dict[str, Counter[str]]
     blanked: Counter[str]
+    false: Counter[str]  # decisions at no transition: "stop", "kept", "changed"
     runs: int = 0
 
     @classmethod
     def empty(cls) -> Tally:
-        return cls(defaultdict(Counter), Counter())
+        return cls(defaultdict(Counter), Counter(), Counter())
 
 
 def vision_events(scenario: Scenario, run: ScenarioRun) -> list[FeatureEvent] | None:
@@ -123,37 +124,53 @@ def as_state(name: str) -> ContactState:
     return ContactState(name) if name != "double" else ContactState.E_E
 
 
-def judge(
-    scenario: Scenario,
-    run: ScenarioRun,
-    seed: int,
-    config: RecognitionConfig,
-    use_expected: bool,
-    tally: Tally,
-) -> None:
-    detection = FT_DETECTION[scenario.material.name]
-    sensor = ft_sensor(detection)
-    recognizer = Recognizer([sensor], config=config)
-    ramps = motion_ramps(scenario)
-    for start, end in ramps:
-        recognizer.blank(start, end)
-    noise = cell_ft_noise() if seed else None
-    events, _ = ft_events(run, detection.detectors(), noise, seed)
-    by_tick: dict[int, list[FeatureEvent]] = defaultdict(list)
-    for event in events:
-        by_tick[round(event.t_s / TICK_S)].append(event)
-    truth = truth_transitions(run)
-    delay = config.group_window_s + sensor.latency_s
+@dataclass(frozen=True)
+class Replay:
+    """One run's F/T events and ground truth."""
+
+    scenario: Scenario
+    run: ScenarioRun
+    events: list[FeatureEvent]
+    truth: list[TruthTransition]
+    ramps: list[tuple[float, float]]
+
+    @classmethod
+    def of(cls, scenario: Scenario, run: ScenarioRun, seed: int) -> Replay:
+        detection = FT_DETECTION[scenario.material.name]
+        noise = cell_ft_noise() if seed else None
+        events, _ = ft_events(run, detection.detectors(), noise, seed)
+        return cls(scenario, run, events, truth_transitions(run), motion_ramps(scenario))
+
+    def recognizer(self, config: RecognitionConfig) -> Recognizer:
+        recognizer = Recognizer(
+            [ft_sensor(FT_DETECTION[self.scenario.material.name])], config=config
+        )
+        for start, end in self.ramps:
+            recognizer.blank(start, end)
+        return recognizer
+
+    def ticks(self, delay_s: float) -> Iterator[tuple[float, list[FeatureEvent]]]:
+        """Every control tick from the pre-roll to past the end, with the events it reports."""
+        by_tick: dict[int, list[FeatureEvent]] = defaultdict(list)
+        for event in self.events:
+            by_tick[round(event.t_s / TICK_S)].append(event)
+        last = round(float(self.run.wrench[-1, 0]) / TICK_S) + round(delay_s / TICK_S) + 2
+        for tick in range(round(-PREROLL_S / TICK_S), last + 1):
+            yield tick * TICK_S, by_tick.get(tick, [])
+
+
+def judge(replay: Replay, config: RecognitionConfig, use_expected: bool, tally: Tally) -> None:
+    """Each decision against the ground truth, from the true state before it."""
+    recognizer = replay.recognizer(config)
+    truth = replay.truth
+    delay = config.group_window_s + recognizer.sensors[0].latency_s
     decisions: list[Recognition] = []
-    first = round(-PREROLL_S / TICK_S)
-    last = round(float(run.wrench[-1, 0]) / TICK_S) + round(delay / TICK_S) + 2
-    for tick in range(first, last + 1):
-        now = tick * TICK_S
+    for now, events in replay.ticks(delay):
         judged_at = now - delay
         current = as_state(state_before(truth, judged_at))
         target = next_after(truth, judged_at)
         expected = {as_state(target)} if use_expected and target else None
-        found = recognizer.on_events(current, by_tick.get(tick, []), now, expected)
+        found = recognizer.on_events(current, events, now, expected)
         if found.status not in (RecognitionStatus.IDLE, RecognitionStatus.PENDING):
             decisions.append(found)
     tally.runs += 1
@@ -176,17 +193,59 @@ def judge(
             row = truth[match].label
             decided.add(match)
         tally.cells[row][_column(found)] += 1
+        if row == "(none)":
+            if found.state is None:
+                tally.false["stop"] += 1
+            else:
+                tally.false["kept" if found.state is found.current else "changed"] += 1
     for j, transition in enumerate(truth):
         if j in decided:
             continue
         tally.cells[transition.label]["missed"] += 1
         near = [
             e
-            for e in events
+            for e in replay.events
             if transition.start_s - TOLERANCE_S <= e.change_t_s <= transition.end_s + TOLERANCE_S
         ]
-        if near and all(blanked(e, ramps) for e in near):
+        if near and all(blanked(e, replay.ramps) for e in near):
             tally.blanked[transition.label] += 1
+
+
+def follow(replay: Replay, config: RecognitionConfig) -> str:
+    """A skill's view: from N, the recognizer's own state, the next state of the scenario's
+    sequence as ``expected``, until the last one. The first unexpected or ambiguous result stops
+    it; a step is right only at a ground-truth transition into that state."""
+    steps = [as_state(s) for s in replay.scenario.expected if as_state(s).is_stable]
+    recognizer = replay.recognizer(config)
+    delay = config.group_window_s + recognizer.sensors[0].latency_s
+    done = 0
+    for now, events in replay.ticks(delay):
+        expected = {steps[done + 1]}
+        found = recognizer.on_events(steps[done], events, now, expected)
+        if found.status in (RecognitionStatus.IDLE, RecognitionStatus.PENDING):
+            continue
+        step = f"step {done + 1} of {len(steps) - 1}"
+        if found.state is None:
+            return f"stopped ({found.status.value}) at {step}"
+        change = found.change_t_s if found.change_t_s is not None else math.nan
+        real = any(
+            t.start_s - TOLERANCE_S <= change <= t.end_s + TOLERANCE_S
+            and t.path[-1] == found.state.value
+            for t in replay.truth
+        )
+        if found.state not in expected:
+            return f"wrong state {found.state} at {step}"
+        if not real:
+            return f"{found.state} too early at {step}"
+        done += 1
+        if done == len(steps) - 1:
+            return "followed"
+    return f"missed {step_name(done, steps)}"
+
+
+def step_name(done: int, steps: Sequence[ContactState]) -> str:
+    """``step 2 of 3 (V/F→E/F)``."""
+    return f"step {done + 1} of {len(steps) - 1} ({steps[done]}→{steps[done + 1]})"
 
 
 def _column(found: Recognition) -> str:
@@ -199,8 +258,13 @@ def _column(found: Recognition) -> str:
     }[found.status]
 
 
-def measure(config: RecognitionConfig, use_expected: bool) -> dict[str, Tally]:
-    tallies = {name: Tally.empty() for name in SETS}
+def measure(
+    config: RecognitionConfig,
+) -> tuple[dict[str, dict[bool, Tally]], dict[str, Counter[str]]]:
+    """Confusion tallies per data set (without and with expected); the skill's outcomes per
+    scenario on the slower runs."""
+    tallies = {name: {False: Tally.empty(), True: Tally.empty()} for name in SETS}
+    outcomes: dict[str, Counter[str]] = defaultdict(Counter)
     for scenario in scenarios().values():
         if scenario.material.name not in FT_DETECTION:
             continue
@@ -208,8 +272,12 @@ def measure(config: RecognitionConfig, use_expected: bool) -> dict[str, Tally]:
             variant = scenario if factor == 1.0 else slower(scenario, factor)
             run = recorded(variant)
             for seed in seeds:
-                judge(variant, run, seed, config, use_expected, tallies[name])
-    return tallies
+                replay = Replay.of(variant, run, seed)
+                for use_expected in (False, True):
+                    judge(replay, config, use_expected, tallies[name][use_expected])
+                if name == "slower" and scenario.row != "task":
+                    outcomes[scenario.name][follow(replay, config)] += 1
+    return tallies, outcomes
 
 
 def _row_order(labels: set[str]) -> list[str]:
@@ -226,6 +294,7 @@ def render(tally: Tally, markdown: bool) -> str:
     header = ["truth \\ recognised", *COLUMNS, "blanked", "correct"]
     rows = []
     total = correct = 0
+    shares = []
     for label in labels:
         cells = tally.cells[label]
         target = label.split("→")[-1]
@@ -236,6 +305,7 @@ def render(tally: Tally, markdown: bool) -> str:
         if right is not None:
             total += count
             correct += right
+            shares.append(right / count)
         share = f"{right}/{count}" if right is not None else ""
         rows.append(
             [
@@ -246,8 +316,13 @@ def render(tally: Tally, markdown: bool) -> str:
             ]
         )
     summary = f"{correct}/{total} transitions right ({100 * correct / max(total, 1):.0f} %)"
-    false_alarms = sum(tally.cells["(none)"].values()) if "(none)" in tally.cells else 0
-    summary += f"; {false_alarms} decisions at no transition in {tally.runs} runs"
+    summary += f", {100 * sum(shares) / max(len(shares), 1):.0f} % per row on average"
+    false = tally.false
+    summary += (
+        f"; {sum(false.values())} decisions at no transition in {tally.runs} runs "
+        f"({false['stop']} would stop the move, {false['changed']} change the state, "
+        f"{false['kept']} keep it)"
+    )
     if markdown:
         lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -277,12 +352,16 @@ def main() -> None:
     print(f"{describe_run()}; {config!r}")
     if vision_events(next(iter(scenarios().values())), None) is None:  # type: ignore[arg-type]
         print("vision: not available in this tree, F/T only")
+    tallies, outcomes = measure(config)
     for use_expected in (False, True):
-        tallies = measure(config, use_expected)
-        for name, tally in tallies.items():
+        for name, by_expected in tallies.items():
             title = f"{name}, {'with' if use_expected else 'without'} expected"
             print(f"\n{'### ' if args.markdown else ''}{title}\n")
-            print(render(tally, args.markdown))
+            print(render(by_expected[use_expected], args.markdown))
+    print(f"\n{'### ' if args.markdown else ''}a skill through each scenario, slower runs\n")
+    for name, counts in outcomes.items():
+        text = "; ".join(f"{n}x {outcome}" for outcome, n in counts.most_common())
+        print(f"{'- ' if args.markdown else ''}{name}: {text}")
 
 
 if __name__ == "__main__":
