@@ -27,9 +27,10 @@ most of E/V) from the hose, none from the ruler. One or two signatures per row a
 statistics: a slower run, another DLO or friction may bend the curves otherwise (see
 docs/recognition.md for the held-out numbers). Element-wise generalisation forgets correlations
 (``(±1,±1,±1)`` was seen only as ``(-1,-1,1)`` and ``(1,1,-1)``). Under the cell's noise |F| is
-silent (0.05 N after the filter against contact forces of at most 0.03 N), so its column only
-helps a finer force sensor. N→V/F, N→E/E and N→E/F look alike (so the paper: "the same result
-is obtained for N→E/E or N→E/F"): only the step's expected state tells them apart. Transitions
+silent (noise of about 0.05 N per component after the filter, against contact forces of at
+most 0.02 N), so its column only helps a finer force sensor. N→V/F, N→E/E and N→E/F look
+alike (so the paper: "the same result is obtained for N→E/E or N→E/F"): only the step's
+expected state tells them apart. Transitions
 the scenarios produce only while the gripper brakes or between short moves are blanked and
 have no row (listed below); from their source state they are unexpected to the F/T sensor.
 """
