@@ -377,3 +377,8 @@ def test_a_scenario_through_features_detectors_and_recognizer():
     ]
     truth_touch = next(t for t, g in result.changes if g.state is S.V_F)
     assert seen[0].change_t_s == pytest.approx(truth_touch, abs=0.15)
+
+
+def test_the_current_state_must_be_a_contact_state():
+    with pytest.raises(TypeError, match="ContactState"):
+        Recognizer([FT]).on_events("N", [], 0.0)  # type: ignore[arg-type]

@@ -1,4 +1,5 @@
-"""The contact model as data: states, the transition graph, contact sets, signature tables."""
+"""The contact model as data: states, the transition graph, contact sets, signature tables
+(Table 2 for vision, the F/T table derived from the plant)."""
 
 from dlod.contact.contacts import (
     AllOf,
@@ -12,6 +13,7 @@ from dlod.contact.contacts import (
     parse_contact_expression,
     state_of,
 )
+from dlod.contact.ft_table import FT_FEATURES, FT_TABLE
 from dlod.contact.graph import (
     PAPER_GRAPH,
     Transition,
@@ -36,6 +38,8 @@ from dlod.contact.states import (
 )
 
 __all__ = [
+    "FT_FEATURES",
+    "FT_TABLE",
     "PAPER_GRAPH",
     "STABLE_STATES",
     "TABLE_2",

@@ -70,8 +70,14 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from dlod.contact import PAPER_GRAPH, TABLE_2, ContactState, SignatureTable, TransitionGraph
-from dlod.contact.ft_table import FT_TABLE
+from dlod.contact import (
+    FT_TABLE,
+    PAPER_GRAPH,
+    TABLE_2,
+    ContactState,
+    SignatureTable,
+    TransitionGraph,
+)
 from dlod.contact.graph import format_path
 from dlod.contact.signatures import Signature, SignatureRow
 from dlod.detect import (
@@ -337,7 +343,11 @@ class Recognizer:
 
         ``current`` is the state the skill believes in; ``expected`` the states its step aims at
         (they disambiguate, see the module docstring).
+
+        :raises TypeError: ``current`` is not a :class:`ContactState`.
         """
+        if not isinstance(current, ContactState):
+            raise TypeError(f"current must be a ContactState, not {current!r}")
         blanked = self._take(events)
         self._blanks = [(a, b) for a, b in self._blanks if b >= now_s - BLANK_HORIZON_S]
         window = self.config.group_window_s
