@@ -614,3 +614,16 @@ def test_step_names_are_unique_and_any_text():
     assert "step 2 'onto E1': step 1 has the same name" in finding[2]
     (finding,) = _findings(_step(0, name="{a} {0}", expect="E/E9"))
     assert finding[2].startswith("step 1 '{a} {0}': expect: E/E9: no obstacle declares E9")
+
+
+def test_the_derived_preset_is_for_the_f_t_features_of_a_material_the_table_knows():
+    derived = {"features": ["ft.M_abs", "ft.F_abs"], "preset": "derived"}
+    assert _findings(_step(0, detect=derived)) == []
+    ruler = _task(workpiece={"material": "ruler", "length_mm": 500, "section_mm": [18, 0.5]})
+    ruler["steps"][0]["detect"] = derived
+    (finding,) = [f for f in _findings(ruler) if f[0] is Severity.ERROR]
+    assert finding[1] == ("steps", 0, "detect", "preset")
+    assert "no derived F/T detection for a ruler (only wire, hose)" in finding[2]
+    on_vision = _step(0, detect={"features": ["vision.g"], "preset": "derived"})
+    (finding,) = _findings(on_vision)
+    assert "the derived detection watches ['ft.F_abs', 'ft.M_abs'], not ['vision.g']" in finding[2]

@@ -61,6 +61,7 @@ from dlod.contact import (
 from dlod.control.safety import ControlConfig
 from dlod.errors import TaskFileError
 from dlod.features.names import FEATURES
+from dlod.skills.recognition import FT_DETECTION, step_detectors
 from dlod.skills.task import (
     AnyStep,
     Detect,
@@ -620,7 +621,13 @@ class _Checker:
             self._device(label, (*at, "features", j), feature)
         self._units(label, at, detect)
         material = self.task.workpiece.material
-        if (
+        if detect.preset == "derived":
+            try:
+                step_detectors(detect, material)
+            except ValueError as error:
+                self._error((*at, "preset"), f"{label}: {error}")
+                return
+        elif (
             detect.preset is not None
             and material in ("hose", "ruler")
             and detect.preset != material
@@ -652,7 +659,11 @@ class _Checker:
                 f"already ({travel - ramp_mm:.4g} mm): detection never starts",
             )
             return
-        slope = detect.detector_config().slope
+        slope = (
+            FT_DETECTION[material].m_abs
+            if detect.preset == "derived"
+            else detect.detector_config().slope
+        )
         if slope is not None:
             moving_s = step.speed_mm_s / step.accel_mm_s2 + (travel - 2 * ramp_mm) / step.speed_mm_s
             if slope.warm_up * CONTROL_PERIOD_S > moving_s:
@@ -667,6 +678,8 @@ class _Checker:
     def _units(self, label: str, at: Pointer, detect: Detect) -> None:
         """One parameter set serves every feature: their units should be the parameters'."""
         units = [FEATURES[f].unit for f in detect.features]
+        if detect.preset == "derived":
+            return  # each F/T feature has its own derived parameters
         if detect.preset is not None:
             for j, (feature, unit) in enumerate(zip(detect.features, units, strict=True)):
                 if unit != PRESET_UNIT:

@@ -61,6 +61,7 @@ Per tick the control loop calls::
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from collections.abc import Collection, Mapping, Sequence
@@ -86,7 +87,10 @@ from dlod.detect import (
     SlopeChangeDetector,
     SlopeChangeParams,
 )
+from dlod.detect.events import TransitionEvent
+from dlod.detect.filters import MovingAverage
 from dlod.features import TABLE_2_FEATURES, Detector, FeatureEvent, FeatureStream
+from dlod.skills.task import Detect
 
 Path = tuple[ContactState, ...]
 Combine = Literal["either", "both"]
@@ -611,3 +615,58 @@ def vision_sensor(latency_s: float, table: SignatureTable = TABLE_2) -> Sensor:
     """The stationary camera: Table 2 over ``vision.u``, ``vision.p_u``/``vision.p_v``,
     ``vision.g``, ``vision.n``; ``latency_s`` is its detectors' (frames, not ticks)."""
     return Sensor("vision", table, TABLE_2_FEATURES, latency_s)
+
+
+def step_detectors(detect: Detect, material: str) -> dict[str, list[Detector]]:
+    """Fresh detectors for each feature a step watches, by stream name.
+
+    The ``derived`` preset gives the F/T features the detectors of :data:`FT_DETECTION` for the
+    material (the settings :data:`~dlod.contact.ft_table.FT_TABLE` holds for); otherwise every
+    feature gets a slope-change and/or oscillation detector of the step's parameters.
+
+    :raises ValueError: ``derived`` for a material without derived settings, or on a feature
+        the derived detection does not watch.
+    """
+    if detect.preset == "derived":
+        if material not in FT_DETECTION:
+            known = ", ".join(FT_DETECTION)
+            raise ValueError(f"no derived F/T detection for a {material} (only {known})")
+        derived = FT_DETECTION[material].detectors()
+        missing = [f for f in detect.features if f not in derived]
+        if missing:
+            raise ValueError(f"the derived detection watches {sorted(derived)}, not {missing}")
+        return {feature: derived[feature] for feature in detect.features}
+    config = detect.detector_config()
+    found: dict[str, list[Detector]] = {}
+    for feature in detect.features:
+        detectors: list[Detector] = []
+        if config.slope is not None:
+            detectors.append(SlopeChangeDetector(config.slope))
+        if config.oscillation is not None:
+            detectors.append(OscillationDetector(config.oscillation))
+        found[feature] = [_smoothed(d, config.smoothing) for d in detectors]
+    return found
+
+
+def _smoothed(detector: Detector, length: int) -> Detector:
+    return detector if length <= 1 else _Smoothed(detector, length)
+
+
+class _Smoothed:
+    """A detector behind a moving average of ``length`` samples; its changes are moved back by
+    the average's delay, (length - 1) // 2 samples."""
+
+    def __init__(self, detector: Detector, length: int) -> None:
+        self._detector = detector
+        self._average = MovingAverage(length)
+        self._delay = (length - 1) // 2
+
+    def update(self, x: float) -> TransitionEvent | None:
+        event = self._detector.update(self._average.update(x))
+        if event is None:
+            return None
+        return dataclasses.replace(event, change_index=max(0, event.change_index - self._delay))
+
+    def reset(self) -> None:
+        self._detector.reset()
+        self._average.reset()

@@ -205,8 +205,11 @@ class Detect(_Model):
     """mm of travel along the move before detection starts (paper 5.2: detection only where the
     transition is expected, never while starting or stopping). Detection also waits for the
     move to reach its cruise speed."""
-    preset: Literal["hose", "ruler"] | None = None
-    """The paper's Figure 12 slope-change parameters (on |M| in N·m at 10 ms); or ``slope``."""
+    preset: Literal["derived", "hose", "ruler"] | None = None
+    """``derived``: the F/T detectors the F/T signature table was derived with, for the
+    workpiece's material (``dlod.skills.recognition.FT_DETECTION``; on ``ft.M_abs`` and
+    ``ft.F_abs``): what state recognition from the wrist sensor expects. ``hose``, ``ruler``:
+    the paper's Figure 12 slope-change parameters (on |M| in N·m at 10 ms). Or ``slope``."""
     slope: SlopeChangeParams | None = None
     """Explicit slope-change (L) parameters, in the unit of the features; instead of ``preset``."""
     oscillation: OscillationParams | None = None
@@ -222,6 +225,8 @@ class Detect(_Model):
             raise ValueError("no detector: give preset, slope or oscillation")
         if len(set(self.features)) != len(self.features):
             raise ValueError("a feature is listed twice")
+        if self.preset == "derived":
+            return self  # by material, at run time (and in the static check)
         try:
             self.detector_config()
         except ConfigError as error:
@@ -229,9 +234,10 @@ class Detect(_Model):
         return self
 
     def detector_config(self) -> DetectorConfig:
-        """The detectors' parameters for each feature (preset or explicit, and the smoothing)."""
+        """The detectors' parameters for each feature (preset or explicit, and the smoothing);
+        for the ``derived`` preset see ``dlod.skills.recognition.step_detectors``."""
         slope = self.slope
-        if slope is None and self.preset is not None:
+        if slope is None and self.preset in ("hose", "ruler"):
             slope = load_detector_config(None, preset=self.preset, smoothing=self.smoothing).slope
         return DetectorConfig(slope, self.oscillation, self.smoothing)
 
