@@ -150,6 +150,13 @@ class ControlLoop:
             await asyncio.shield(self.stop_robot())
             raise
 
+    async def idle_tick(self) -> Trip | None:
+        """One tick without a skill (the robot holds still); a tripped limit is returned."""
+        context = await self._next()
+        trip = self._safety(context)
+        self._finish(context)
+        return trip
+
     async def stop_robot(self) -> None:
         """Ramp the move down and tick on until the robot stands still."""
         self.cell.sampler.stop(self._stop_decel())

@@ -1,0 +1,301 @@
+"""Running a task file: its steps as primitives on the control loop, one after the other.
+
+::
+
+    runner = TaskRunner(loop, material="hose", truth=cell.truth_state)
+    report = await runner.run(task)  # stops at the first failed step (the robot at rest)
+    print(report.table())
+
+For each step the runner works out the transition it is about (:func:`step_transition`: which
+contact goes from which state to which, reasoned per contact as ``dlod check`` does), attaches
+the step's detectors to its features, builds the recogniser from the sensors those features
+come from, and runs the primitive. The task starts in ``initial_state``; when that is N the
+F/T features are tared first (the paper's "zero in state N": gravity is then out of |F| and
+|M|, and stays out, since the gripper only translates and turns about the vertical).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from dlod.contact import PAPER_GRAPH, ContactExpression, ContactPattern, ContactState
+from dlod.contact.contacts import NoContact
+from dlod.control.loop import ControlLoop, Outcome
+from dlod.control.trajectory import YawMove
+from dlod.features.stream import FeatureStream
+from dlod.skills.check import alternatives, implies, one_transition
+from dlod.skills.primitives import Evidence, GuardedMove, Transition, Turn, WaitStable
+from dlod.skills.recognition import (
+    FT_DETECTION,
+    RecognitionConfig,
+    Recognizer,
+    Sensor,
+    ft_sensor,
+    step_detectors,
+    vision_sensor,
+)
+from dlod.skills.task import (
+    AnyStep,
+    Retreat,
+    Rotate,
+    TaskFile,
+    step_label,
+)
+from dlod.skills.task import WaitStable as WaitStableStep
+
+TARE_TICKS = 120
+"""Ticks the runner waits for the stream's tare (its 100 samples) before the first move."""
+VISION_LATENCY_S = 1.5
+"""The vision detectors' longest change-to-event time (frames at 25 Hz): the recogniser waits
+this long for a vision group to close."""
+
+TruthLookup = Callable[[float], str]
+"""``truth(t_s)``: the ground-truth contacts at a time, when simulated."""
+ProgressListener = Callable[["StepResult"], None]
+
+
+@dataclass
+class StepResult:
+    """One step's report: expected against recognised (and, simulated, the truth)."""
+
+    index: int
+    label: str
+    skill: str
+    transition: str  # "N -> E/E" or "" for a turn or a wait
+    expected: str  # E as written
+    ok: bool
+    reason: str
+    recognised: str | None = None  # the recognised state after the step
+    truth: str | None = None  # the simulation's contacts at the end
+    truth_at_change: str | None = None  # and where the detectors put the change
+    overshoot_mm: float | None = None
+    travel_mm: float | None = None
+    duration_s: float = 0.0
+    events: list[str] = field(default_factory=list)
+
+    def line(self) -> str:
+        """One line for a terminal or a log."""
+        mark = "ok  " if self.ok else "FAIL"
+        parts = [f"{mark} {self.index + 1} {self.skill:17s} {self.label}"]
+        if self.transition:
+            parts.append(f"{self.transition}: {self.recognised or '-'}")
+        if self.truth is not None:
+            parts.append(f"truth {self.truth}")
+        if self.overshoot_mm is not None:
+            parts.append(f"overshoot {self.overshoot_mm:.2f} mm")
+        parts.append(f"{self.duration_s:.1f} s")
+        if not self.ok:
+            parts.append(self.reason)
+        return " | ".join(parts)
+
+
+@dataclass
+class TaskReport:
+    """All steps run (the task stops at the first that fails)."""
+
+    steps: list[StepResult]
+    total_steps: int
+
+    @property
+    def ok(self) -> bool:
+        """Every step ran and succeeded."""
+        return len(self.steps) == self.total_steps and all(s.ok for s in self.steps)
+
+    def table(self) -> str:
+        """The final report, a line per step."""
+        lines = [s.line() for s in self.steps]
+        if len(self.steps) < self.total_steps:
+            lines.append(f"not run: steps {len(self.steps) + 1}..{self.total_steps}")
+        lines.append("task " + ("succeeded" if self.ok else "FAILED"))
+        return "\n".join(lines)
+
+
+def step_transition(
+    start: ContactExpression, end: ContactExpression, graph: object = PAPER_GRAPH
+) -> Transition | None:
+    """The one contact a step changes, from A to E; None when none changes (a turn, a wait).
+
+    A new contact in E comes from N, or from a contact of A that E no longer names when one
+    transition takes it there (E/E1 -> E/F1 is E/E -> E/F); a step to N takes A's contact to N.
+    With several alternatives (``E/E2 | E/E3``) the targets are all their new contacts' states.
+    """
+    a = alternatives(start)[0]
+    sources: set[ContactState] = set()
+    targets: set[ContactState] = set()
+    for e in alternatives(end):
+        new = [q for q in e if not any(implies(frozenset({p}), frozenset({q})) for p in a)]
+        gone = [p for p in a if not any(implies(frozenset({p}), frozenset({q})) for q in e)]
+        if not e and a:
+            sources.update(_state(p) for p in a)
+            targets.add(ContactState.N)
+        for q in new:
+            target = _state(q)
+            moved = [_state(p) for p in gone if one_transition(_state(p), target)]
+            sources.add(moved[0] if moved else ContactState.N)
+            targets.add(target)
+    if not targets:
+        return None
+    return Transition(min(sources, key=str), frozenset(targets))
+
+
+def _state(pattern: ContactPattern) -> ContactState:
+    return ContactState.of(pattern.dlo, pattern.obstacle)
+
+
+class TaskRunner:
+    """Runs a task's steps on a control loop (see the module docstring).
+
+    :param material: the workpiece's (``hose``, ``wire``, ...), for the derived F/T detection.
+    :param truth: ground truth by time, when the cell is simulated (for the report).
+    :param on_step: called with each step's result as it ends (live progress).
+    """
+
+    def __init__(
+        self,
+        loop: ControlLoop,
+        *,
+        material: str,
+        truth: TruthLookup | None = None,
+        on_step: ProgressListener | None = None,
+    ) -> None:
+        self.loop = loop
+        self.material = material
+        self.truth = truth
+        self.on_step = on_step
+        self._start = loop.cell.sampler.offset
+
+    @property
+    def stream(self) -> FeatureStream:
+        """The loop's feature stream."""
+        return self.loop.stream
+
+    async def run(self, task: TaskFile) -> TaskReport:
+        """Every step in order, until one fails; the robot is at rest at the end."""
+        results: list[StepResult] = []
+        self._start = self.loop.cell.sampler.offset  # the workspace box is about this pose
+        state: ContactExpression = task.initial_state
+        if isinstance(state, NoContact):
+            await self._tare()
+        for index, step in enumerate(task.steps):
+            result = await self._run_step(index, step, state)
+            results.append(result)
+            if self.on_step is not None:
+                self.on_step(result)
+            if not result.ok:
+                break
+            expect = step.expect
+            state = expect if expect is not None else state
+        return TaskReport(results, len(task.steps))
+
+    async def _run_step(self, index: int, step: AnyStep, state: ContactExpression) -> StepResult:
+        label = step_label(index, step)
+        end = step.expect if step.expect is not None else state
+        transition = step_transition(state, end)
+        skill = self._skill(label, step, transition)
+        outcome = await self.loop.run(skill)
+        return self._result(index, label, step, transition, outcome)
+
+    def _skill(
+        self, label: str, step: AnyStep, transition: Transition | None
+    ) -> GuardedMove | Turn | WaitStable:
+        safety = self.loop.safety
+        if isinstance(step, Rotate):
+            turn = YawMove(
+                angle_deg=step.angle_deg,
+                speed_deg_s=step.speed_deg_s,
+                accel_deg_s2=step.accel_deg_s2,
+            )
+            return Turn(label, turn, safety, step.timeout_s)
+        if isinstance(step, WaitStableStep):
+            return WaitStable(label, dict(step.max_peak_to_peak), step.settle_s, step.timeout_s)
+        detect = step.detect
+        recognizer = None
+        features: Sequence[str] = ()
+        for stream_name in self.stream.names:
+            for detector in self.stream.detectors(stream_name):
+                self.stream.detach(detector)
+        if detect is not None and transition is not None:
+            features = tuple(detect.features)
+            for feature, detectors in step_detectors(detect, self.material).items():
+                for detector in detectors:
+                    self.stream.attach(feature, detector)
+            config = RecognitionConfig(combine=detect.combine, pair_window_s=detect.window_s)
+            recognizer = Recognizer(self._sensors(features), config=config)
+        return GuardedMove(
+            label,
+            step.linear_move(),
+            transition or Transition(ContactState.N, frozenset()),
+            recognizer,
+            safety,
+            features=features,
+            start_after_mm=detect.start_after_mm if detect is not None else 0.0,
+            timeout_s=step.timeout_s,
+            stop_at_transition=not isinstance(step, Retreat),
+            start_offset=self._offset(),
+        )
+
+    def _offset(self) -> tuple[float, float, float, float]:
+        """Where the TCP is from the task's start (mm, deg)."""
+        now, start = self.loop.cell.sampler.offset, self._start
+        return (now[0] - start[0], now[1] - start[1], now[2] - start[2], now[3] - start[3])
+
+    def _sensors(self, features: Sequence[str]) -> list[Sensor]:
+        sensors = []
+        if any(f.startswith("ft.") for f in features):
+            detection = FT_DETECTION.get(self.material, FT_DETECTION["hose"])
+            sensors.append(ft_sensor(detection))
+        if any(f.startswith("vision.") for f in features):
+            sensors.append(vision_sensor(VISION_LATENCY_S))
+        return sensors
+
+    def _result(
+        self,
+        index: int,
+        label: str,
+        step: AnyStep,
+        transition: Transition | None,
+        outcome: Outcome,
+    ) -> StepResult:
+        details = outcome.details
+        evidence = details.get("evidence")
+        result = StepResult(
+            index=index,
+            label=label,
+            skill=step.skill,
+            transition=str(transition) if transition is not None else "",
+            expected=str(step.expect) if step.expect is not None else "",
+            ok=outcome.ok,
+            reason=outcome.reason,
+            duration_s=_float(details.get("duration_s")) or 0.0,
+            travel_mm=_float(details.get("travel_mm")),
+            overshoot_mm=_float(details.get("overshoot_mm")),
+        )
+        if isinstance(evidence, Evidence):
+            found = evidence.recognition
+            if found is not None and found.state is not None:
+                result.recognised = str(found.state)
+            result.events = [
+                f"{e.feature} {e.event.kind}{e.event.signature} at {e.change_t_s:.2f} s"
+                for e in evidence.events
+            ]
+            if self.truth is not None and evidence.change_s is not None:
+                result.truth_at_change = self.truth(evidence.change_s)
+        if self.truth is not None:
+            result.truth = self.truth(self.loop.clock.now_s())
+        return result
+
+    async def _tare(self) -> None:
+        """Tare the F/T features in N and wait for it (a few ticks of 100 samples)."""
+        self.stream.tare()
+        for _ in range(TARE_TICKS):
+            if not self.stream.taring:
+                return
+            await self.loop.idle_tick()
+
+
+def _float(value: object) -> float | None:
+    if isinstance(value, int | float) and math.isfinite(value):
+        return float(value)
+    return None
