@@ -11,6 +11,7 @@ built-in exception a caller would naturally catch (``ValueError``)::
      |    +-- ConfigError            a config or parameter file is invalid (.path, .key)
      |    +-- ContactExpressionError a contact-set expression does not parse (.text, .column)
      |    +-- UnknownFeatureError    (also KeyError): no feature of that name (.name, .known)
+     |    +-- RecordingFileError     a recording cannot be read, or lacks what was asked (.path)
      +-- MissingExtraError           (also ImportError): an optional package is not installed
      +-- OutputError                 a result cannot be written (.path)
      +-- DeviceError                 a robot, sensor or camera misbehaves (.device)
@@ -103,6 +104,14 @@ class UnknownFeatureError(InputError, KeyError):
 
     def __str__(self) -> str:
         return str(self.args[0])  # not KeyError's repr of the message
+
+
+class RecordingFileError(InputError):
+    """A recording (MCAP) cannot be read, or does not hold what was asked of it."""
+
+    def __init__(self, path: Path | str, message: str) -> None:
+        self.path = Path(path)
+        super().__init__(f"{self.path}: {message}")
 
 
 class MissingExtraError(DlodError, ImportError):

@@ -207,6 +207,30 @@ def test_reset_forgets_everything():
     assert run(detector, SINE) == run(OscillationDetector(PARAMS), SINE)
 
 
+def test_internals_show_the_extremum_search():
+    detector = OscillationDetector(PARAMS)
+    assert detector.internals().samples == 0
+    chains, reported_at = [], None
+    for j, x in enumerate(RELEASE.tolist()):
+        event = detector.update(x)
+        inside = detector.internals()
+        assert inside.samples == j + 1
+        assert inside.pending_max is not None or inside.pending_min is not None
+        chains.append(inside.chain)
+        if event is not None:
+            reported_at = j
+            assert inside.reported
+            assert inside.chain == PARAMS.n_min
+            assert inside.swing_time > 0
+    assert reported_at is not None
+    assert max(chains[:CHANGE]) < PARAMS.n_min  # the ramp before the release is no chain
+    assert set(detector.internals().to_dict()) == {
+        "samples", "pending_max", "pending_min", "chain", "swing_time", "reported"
+    }  # fmt: skip
+    detector.reset()
+    assert detector.internals().chain == 0
+
+
 def test_parameters_are_validated():
     with pytest.raises(ValueError, match="n_min"):
         OscillationParams(t_min=8, a_min=1e-3, n_min=2)

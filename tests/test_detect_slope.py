@@ -268,6 +268,38 @@ def test_reset_forgets_everything():
     assert run(detector, signal) == run(SlopeChangeDetector(HOSE), signal)
 
 
+def test_internals_follow_the_updates():
+    k, eps, i0 = 20, 5, 100
+    detector = SlopeChangeDetector(figure_8_params(k, eps))
+    empty = detector.internals()
+    assert empty.samples == 0
+    assert empty.slope is None
+    assert empty.sigma is None
+    signal = piecewise_linear(i0 + 4 * k, i0, 1.0, 4.0)
+    seen = []
+    for x in signal.tolist():
+        event = detector.update(x)
+        inside = detector.internals()
+        assert inside.slope == detector.slope
+        assert inside.dm_ratio == detector.dm_ratio
+        seen.append((inside, event))
+    assert [s.samples for s, _ in seen] == list(range(1, len(signal) + 1))
+    assert all(s.sigma is None for s, _ in seen[:k])
+    assert all(s.sigma == pytest.approx(0.0, abs=1e-6) for s, _ in seen[k:i0])  # straight
+    assert max(s.sigma for s, _ in seen[k:] if s.sigma is not None) > 1.0  # across the kink
+    assert all(s.dm is None for s, _ in seen[: 2 * k])
+    at_peak = seen[i0 + k][0]
+    assert at_peak.slope_before == pytest.approx(1.0)
+    assert at_peak.slope == pytest.approx(4.0)
+    assert at_peak.dm == pytest.approx(3.0)
+    assert at_peak.unexplained_step == pytest.approx(0.0, abs=1e-9)
+    [(found, event)] = [(s, e) for s, e in seen if e is not None]
+    assert found.last_change == event.change_index == i0
+    assert seen[-1][0].to_dict()["last_change"] == i0
+    detector.reset()
+    assert detector.internals() == empty
+
+
 def test_memory_stays_bounded():
     detector = SlopeChangeDetector(HOSE)
     signal = with_noise(piecewise_linear(60_000, 0, 1e-4, 1e-4), NOISE, 5).tolist()

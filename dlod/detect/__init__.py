@@ -2,17 +2,19 @@
 
 from dlod.detect.events import OscillationEvent, SlopeChangeEvent, TransitionEvent
 from dlod.detect.filters import MovingAverage
-from dlod.detect.oscillation import OscillationDetector
+from dlod.detect.oscillation import OscillationDetector, OscillationInternals
 from dlod.detect.params import OscillationParams, SlopeChangeParams
-from dlod.detect.slope import SlopeChangeDetector
+from dlod.detect.slope import SlopeChangeDetector, SlopeInternals
 
 __all__ = [
     "MovingAverage",
     "OscillationDetector",
     "OscillationEvent",
+    "OscillationInternals",
     "OscillationParams",
     "SlopeChangeDetector",
     "SlopeChangeEvent",
     "SlopeChangeParams",
+    "SlopeInternals",
     "TransitionEvent",
 ]

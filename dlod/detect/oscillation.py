@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 
 from dlod.detect.events import OscillationEvent
 from dlod.detect.filters import MovingAverage
@@ -102,8 +103,25 @@ class _Extremum:
         return x <= self.value - hysteresis if self.is_max else x >= self.value + hysteresis
 
 
+@dataclass(frozen=True, slots=True)
+class OscillationInternals:
+    """The extremum search after the newest sample; levels in the feature's unit."""
+
+    samples: int  # fed since the last reset
+    pending_max: float | None  # the running maximum that may become the next extremum
+    pending_min: float | None  # the running minimum likewise
+    chain: int  # extrema in the current chain, its pivot included
+    swing_time: int  # samples the latest swing of a chain took (0 before the first)
+    reported: bool  # this episode of oscillation has had its event
+
+    def to_dict(self) -> dict[str, float | int | bool | None]:
+        """The fields by name, for JSON."""
+        return {name: getattr(self, name) for name in self.__slots__}
+
+
 class OscillationDetector:
-    """Online P(a, b, c) detector; feed one sample at a time with :meth:`update`."""
+    """Online P(a, b, c) detector; feed one sample at a time with :meth:`update`;
+    :meth:`internals` shows the extremum search."""
 
     def __init__(self, params: OscillationParams) -> None:
         self.params = params
@@ -148,6 +166,17 @@ class OscillationDetector:
                 self._high, self._low = (None, opposite) if candidate.is_max else (opposite, None)
                 return self._add(candidate, i)
         return None
+
+    def internals(self) -> OscillationInternals:
+        """The state of the extremum search after the newest sample (for recordings)."""
+        return OscillationInternals(
+            samples=self._count,
+            pending_max=self._high.value if self._high is not None else None,
+            pending_min=self._low.value if self._low is not None else None,
+            chain=self._members,
+            swing_time=self._swing_time,
+            reported=self._reported,
+        )
 
     def _quiet_limit(self) -> int:
         return QUIET_SWINGS * max(self._swing_time, self.params.t_min)

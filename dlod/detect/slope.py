@@ -100,11 +100,34 @@ class _Line:
         return self.level + self.slope * (index - self.centre)
 
 
+@dataclass(frozen=True, slots=True)
+class SlopeInternals:
+    """The detector's per-sample quantities after the newest sample (None until known).
+
+    Slopes in the feature's unit per sample; ``sigma`` in the feature's unit.
+    """
+
+    samples: int  # fed since the last reset
+    slope: float | None  # m_i: MSL slope of the newest k + 1 samples
+    slope_before: float | None  # m_{i-k}: MSL slope of the window that ends where it starts
+    dm: float | None  # Δm_i = m_i - m_{i-k}
+    dm_ratio: float | None  # Δm_i / max(|m_{i-k}|, Δm_min)
+    sigma: float | None  # RMS deviation of the newest k + 1 samples from their MSL
+    unexplained_step: float | None  # |step| between the newest MSL and the one before it that
+    # no kink between them explains (the jump test of point 5)
+    last_change: int | None  # change_index of the last event since the reset
+
+    def to_dict(self) -> dict[str, float | int | None]:
+        """The fields by name, for JSON."""
+        return {name: getattr(self, name) for name in self.__slots__}
+
+
 class SlopeChangeDetector:
     """Online L(a, b, c, d) detector; feed one sample at a time with :meth:`update`.
 
     After each update, :attr:`slope` is the MSL slope of the newest window and
-    :attr:`dm_ratio` its relative slope change (None until enough samples have arrived).
+    :attr:`dm_ratio` its relative slope change (None until enough samples have arrived);
+    :meth:`internals` has the rest of what the detector computed for that sample.
     """
 
     def __init__(self, params: SlopeChangeParams) -> None:
@@ -181,6 +204,27 @@ class SlopeChangeDetector:
         if not (is_kink or is_jump):
             return None
         return self._evaluate(i, ii, is_kink, is_jump)
+
+    def internals(self) -> SlopeInternals:
+        """What the detector computed for the newest sample (for recordings and plots)."""
+        i, k = self._count - 1, self._k
+        sigma = dm = step = slope_before = None
+        if i >= k:
+            sigma = math.sqrt(self._residuals[i % self._lines_len] / (k + 1))
+        if i >= 2 * k and self.slope is not None:
+            slope_before = self._slopes[(i - k) % self._lines_len]
+            dm = self.slope - slope_before
+            step = self._abs_unexplained[i % self._stats_len]
+        return SlopeInternals(
+            samples=self._count,
+            slope=self.slope,
+            slope_before=slope_before,
+            dm=dm,
+            dm_ratio=self.dm_ratio,
+            sigma=sigma,
+            unexplained_step=step,
+            last_change=self._last_change if self._last_change >= 0 else None,
+        )
 
     def _add_sample(self, i: int, y: float) -> None:
         samples = self._samples
