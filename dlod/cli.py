@@ -48,6 +48,7 @@ def _parser(*, with_probes: bool) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"dlod {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_detect(commands)
+    _add_replay(commands)
     _add_probe(commands, with_probes)
     return parser
 
@@ -90,19 +91,45 @@ def _add_detect(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -
     )
     detect.add_argument("signal", type=Path, help="a .csv file (one column chosen) or a .npy array")
     detect.add_argument("--column", help="CSV column name or 0-based index")
-    detect.add_argument("--params", type=Path, metavar="FILE.toml", help="detector parameters")
-    detect.add_argument(
-        "--preset", choices=["hose", "ruler"], help="the paper's Figure 12 slope-change set"
-    )
-    detect.add_argument("--smoothing", type=int, metavar="N", help="moving-average length")
-    slope = detect.add_argument_group("slope-change detector (L)")
-    for name, kind in _SLOPE_FLAGS.items():
-        slope.add_argument(f"--{name.replace('_', '-')}", type=kind, dest=name)
-    oscillation = detect.add_argument_group("oscillation detector (P)")
-    for name, kind in _OSCILLATION_FLAGS.items():
-        oscillation.add_argument(f"--{name.replace('_', '-')}", type=kind, dest=name)
+    _add_detector_options(detect)
     detect.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the run (extra 'plot')")
     detect.set_defaults(handler=_detect)
+
+
+def _add_detector_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", type=Path, metavar="FILE.toml", help="detector parameters")
+    parser.add_argument(
+        "--preset", choices=["hose", "ruler"], help="the paper's Figure 12 slope-change set"
+    )
+    parser.add_argument("--smoothing", type=int, metavar="N", help="moving-average length")
+    slope = parser.add_argument_group("slope-change detector (L)")
+    for name, kind in _SLOPE_FLAGS.items():
+        slope.add_argument(f"--{name.replace('_', '-')}", type=kind, dest=name)
+    oscillation = parser.add_argument_group("oscillation detector (P)")
+    for name, kind in _OSCILLATION_FLAGS.items():
+        oscillation.add_argument(f"--{name.replace('_', '-')}", type=kind, dest=name)
+
+
+def _add_replay(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    replay = commands.add_parser(
+        "replay",
+        help="re-run the detectors over a recording and compare with what ran online",
+        description=(
+            "Read one feature of a recording (MCAP), run the detectors over it as the control "
+            "loop did (restarting where it restarted) and print one JSON line per event: the "
+            "replayed ones, the ones recorded online, then a comparison. Parameters: those the "
+            "recording holds, unless --preset, --params FILE.toml or flags are given."
+        ),
+    )
+    replay.add_argument("recording", type=Path, help="an MCAP file written by dlod")
+    replay.add_argument(
+        "--feature", default="ft.M_abs", help="the feature to replay (default: ft.M_abs, |M|)"
+    )
+    _add_detector_options(replay)
+    replay.add_argument(
+        "--plot", type=Path, metavar="OUT.png", help="draw signal, Δm_ratio and events"
+    )
+    replay.set_defaults(handler=_replay)
 
 
 def _detect(args: argparse.Namespace) -> int:
@@ -138,8 +165,46 @@ def _detect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _note(text: str) -> None:
-    sys.stderr.write(f"dlod detect: note: {text}\n")
+def _replay(args: argparse.Namespace) -> int:
+    from dlod.detect.config import load_detector_config
+    from dlod.record.replay import replay
+
+    slope, oscillation = _given(args, _SLOPE_FLAGS), _given(args, _OSCILLATION_FLAGS)
+    config = None
+    if args.params or args.preset or args.smoothing or slope or oscillation:
+        config = load_detector_config(
+            args.params,
+            slope_overrides=slope,
+            oscillation_overrides=oscillation,
+            preset=args.preset,
+            smoothing=args.smoothing,
+        )
+    result = replay(args.recording, args.feature, config)
+    if not result.complete:
+        _note("the recording has no summary (cut short): read up to its last chunk", "replay")
+    if not result.has_detect_channel:
+        _note(f"no /detect/{args.feature}: restarts only after invalid samples", "replay")
+    if result.config.slope is None:
+        _note("no slope-change parameters, that detector is off", "replay")
+    if result.config.oscillation is None:
+        _note("no oscillation parameters, that detector is off", "replay")
+    lines = [e.to_dict() for e in result.events] + result.online_dicts() + [result.comparison()]
+    for line in lines:
+        sys.stdout.write(json.dumps(line) + "\n")
+    if args.plot is not None:
+        from dlod.detect.plot import plot_run
+
+        plot_run(
+            result.run,
+            args.plot,
+            title=f"{args.recording.name}: {args.feature}",
+            online=result.online_samples(),
+        )
+    return 0
+
+
+def _note(text: str, command: str = "detect") -> None:
+    sys.stderr.write(f"dlod {command}: note: {text}\n")
 
 
 def _given(args: argparse.Namespace, flags: dict[str, type]) -> dict[str, Any]:

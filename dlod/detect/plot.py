@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -15,8 +16,11 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
 
-def plot_run(run: DetectionRun, path: Path, title: str = "") -> None:
+def plot_run(run: DetectionRun, path: Path, title: str = "", online: Sequence[int] = ()) -> None:
     """Draw the signal with the MSLs at each L event, the MSL slope and Δm_ratio, to ``path``.
+
+    ``online`` are the change samples of events detected elsewhere (a recording's online
+    events, for ``dlod replay``), marked on the signal to compare with the run's.
 
     :raises MissingExtraError: without matplotlib.
     :raises OutputError: if the file cannot be written.
@@ -34,6 +38,18 @@ def plot_run(run: DetectionRun, path: Path, title: str = "") -> None:
     _draw_events(top, run)
     top.plot([], [], color="tab:orange", linewidth=1.6, label="MSL before / after an L event")
     top.plot([], [], color="tab:red", linewidth=0.6, label="change (solid), detection (dotted)")
+    marked = [c for c in online if 0 <= c < len(run.signal)]
+    if marked:
+        top.plot(
+            marked,
+            run.signal[marked],
+            linestyle="none",
+            marker="v",
+            markersize=7,
+            markerfacecolor="none",
+            color="tab:blue",
+            label="change detected online",
+        )
     top.legend(loc="upper left", fontsize=8)
     top.set_ylabel("f")
     top.set_title(title)

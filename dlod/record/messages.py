@@ -8,8 +8,10 @@ times. Do not change a dict after handing it to :meth:`Recorder.record
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Protocol
 
 import numpy as np
@@ -133,6 +135,21 @@ def detector_message(
         elif isinstance(detector, OscillationDetector):
             message["oscillation"] = detector.internals().to_dict()
     return message
+
+
+def detectors_metadata(detectors: Mapping[str, Iterable[object]]) -> dict[str, str]:
+    """The :data:`~dlod.record.schema.DETECTORS_METADATA` record: for each feature, the
+    parameters of its detectors as JSON (``{name: stream.detectors(name)}``)."""
+    found = {}
+    for feature, attached in detectors.items():
+        params: dict[str, object] = {"slope": None, "oscillation": None}
+        for detector in attached:
+            if isinstance(detector, SlopeChangeDetector):
+                params["slope"] = dataclasses.asdict(detector.params)
+            elif isinstance(detector, OscillationDetector):
+                params["oscillation"] = dataclasses.asdict(detector.params)
+        found[feature] = json.dumps(params)
+    return found
 
 
 def event_message(found: FeatureEventLike) -> dict[str, object]:

@@ -28,9 +28,10 @@ is a damaged file, not a reason to allocate it."""
 
 @dataclass(frozen=True, slots=True)
 class RecordedMessage:
-    """One message: its topic, MCAP times (wall-clock ns) and decoded JSON."""
+    """One message: its topic, MCAP times (wall-clock ns), place in the file and JSON."""
 
     topic: str
+    position: int  # 0, 1, 2, ... over all messages of the file, in file order
     log_time_ns: int
     publish_time_ns: int
     sequence: int
@@ -90,6 +91,7 @@ def _read(path: Path, reader: StreamReader, topics: Collection[str] | None) -> R
     channels: dict[int, Channel] = {}
     schemas: dict[int, Schema] = {}
     counts: dict[int, int] = {}
+    position = 0
     records = reader.records
     try:
         for record in records:
@@ -100,7 +102,8 @@ def _read(path: Path, reader: StreamReader, topics: Collection[str] | None) -> R
                 counts[channel.id] = counts.get(channel.id, 0) + 1
                 if topics is None or channel.topic in topics:
                     found = recording.messages.setdefault(channel.topic, [])
-                    found.append(_decoded(record, channel))
+                    found.append(_decoded(record, channel, position))
+                position += 1
             elif isinstance(record, Channel):
                 channels.setdefault(record.id, record)
             elif isinstance(record, Schema):
@@ -120,13 +123,14 @@ def _read(path: Path, reader: StreamReader, topics: Collection[str] | None) -> R
     return recording
 
 
-def _decoded(record: Message, channel: Channel) -> RecordedMessage:
+def _decoded(record: Message, channel: Channel, position: int) -> RecordedMessage:
     try:
         data = json.loads(record.data)
     except (UnicodeDecodeError, json.JSONDecodeError):
         data = {}
     return RecordedMessage(
         channel.topic,
+        position,
         record.log_time,
         record.publish_time,
         record.sequence,

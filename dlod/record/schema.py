@@ -54,6 +54,10 @@ TRUTH = "/truth"
 CAMERA = "/camera/jpeg"
 LOG = "/log"
 
+DETECTORS_METADATA = "dlod.detectors"
+"""MCAP metadata: per feature name, the JSON of its detectors' parameters
+(``{"slope": {...} | null, "oscillation": {...} | null}``); ``dlod replay`` uses them."""
+
 
 class Tier(enum.Enum):
     """What happens to a channel's messages when the recorder's queue is full."""
