@@ -290,6 +290,11 @@ class Recorder:
         """The recorder accepts messages."""
         return self._state is _State.OPEN
 
+    @property
+    def pid(self) -> int | None:
+        """The child process's id (None before it starts)."""
+        return self._child.process.pid if self._child is not None else None
+
     def stats(self) -> RecorderStats:
         """The counts so far (see :class:`RecorderStats`)."""
         counts = self._child_counts
