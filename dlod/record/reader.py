@@ -21,6 +21,8 @@ from mcap.stream_reader import StreamReader
 
 from dlod.errors import RecordingFileError
 
+MAGIC = b"\x89MCAP0\r\n"
+"""The first 8 bytes of an MCAP file (version 0)."""
 RECORD_SIZE_LIMIT = 1 << 30
 """Bytes: no record of a dlod recording comes near (chunks are about 1 MiB); a larger length
 is a damaged file, not a reason to allocate it."""
@@ -79,8 +81,11 @@ def read_recording(path: Path | str, topics: Collection[str] | None = None) -> R
     except OSError as error:
         raise RecordingFileError(path, error.strerror or str(error)) from None
     with stream:
-        if not stream.read(1):
+        head = stream.read(len(MAGIC))
+        if not head:
             raise RecordingFileError(path, "empty file, not an MCAP recording")
+        if head != MAGIC[: len(head)] or len(head) < len(MAGIC):
+            raise RecordingFileError(path, "not an MCAP file (no MCAP magic)")
         stream.seek(0)
         reader = StreamReader(stream, record_size_limit=RECORD_SIZE_LIMIT)
         return _read(path, reader, topics)
@@ -112,10 +117,8 @@ def _read(path: Path, reader: StreamReader, topics: Collection[str] | None) -> R
                 recording.metadata[record.name] = dict(record.metadata)
             elif isinstance(record, Footer):
                 recording.complete = True
-    except InvalidMagic:
-        if not channels and not recording.metadata:
-            raise RecordingFileError(path, "not an MCAP file (no MCAP magic)") from None
-        recording.complete = False  # the end is damaged: everything before it counts
+    except InvalidMagic:  # after the footer: the end is damaged, everything before it counts
+        recording.complete = False
         recording.stopped_at = "damaged end"
     except (McapError, struct.error, zstandard.ZstdError, ValueError, RuntimeError) as error:
         recording.stopped_at = f"{type(error).__name__}: {error}".rstrip(": ")

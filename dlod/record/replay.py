@@ -170,7 +170,7 @@ def _no_feature(recording: Recording, feature: str) -> str:
         t[len(schema.FEATURES) :] for t in recording.topics if t.startswith(schema.FEATURES)
     )
     if not recording.topics:
-        return "no channels: not a recording of dlod, or cut short before its first second"
+        return "no channels: cut short before its first flush, or not a recording of dlod"
     known = ", ".join(recorded) if recorded else "none"
     return f"no channel {schema.FEATURES}{feature}; features recorded: {known}"
 
