@@ -64,7 +64,7 @@ def main(out: Path) -> None:
     ) as recorder:
         cell = _Cell(recorder, stream)
         for j, m in enumerate(moment.tolist()):
-            now[0] = j * PERIOD_S
+            now[0] = round(j * PERIOD_S, 6)
             cell.tick(j, moment[j - 1] if j else m, m)
         recorder.record(schema.STATE, now[0], state_message(cell.state, motion="stopped"))
     stats = recorder.stats()
@@ -83,10 +83,11 @@ class _Cell:
         recorder.record(schema.STATE, 0.0, state_message("N", motion="moving", detail="start"))
 
     def tick(self, j: int, before: float, moment_nm: float) -> None:
-        t = j * PERIOD_S
+        t = round(j * PERIOD_S, 6)
         for q in range(FT_PER_TICK):  # 1 kHz, the moment interpolated since the last tick
             tared = _wrench(before + (q + 1) / FT_PER_TICK * (moment_nm - before))
-            self.stream.push_wrench(t - (FT_PER_TICK - 1 - q) * PERIOD_S / FT_PER_TICK, tared)
+            stamp = round(t - (FT_PER_TICK - 1 - q) * PERIOD_S / FT_PER_TICK, 6)
+            self.stream.push_wrench(stamp, tared)
         found = self.stream.tick(t)
         record = self.recorder.record
         record(schema.WRENCH, t, wrench_message(tared + BIAS, tared, sequence=j))

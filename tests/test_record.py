@@ -207,6 +207,21 @@ async def test_close_is_safe_twice_and_nothing_is_accepted_after(tmp_path, no_le
         recorder.open()
 
 
+def test_camera_images_are_encoded_as_jpeg_in_the_child(tmp_path):
+    image = np.zeros((120, 160, 3), dtype=np.uint8)
+    cv2.rectangle(image, (40, 30), (120, 90), (0, 200, 255), -1)
+    with Recorder(tmp_path / "images.mcap") as recorder:
+        assert recorder.record_image(0.5, image, frame_id="wrist", quality=95)
+        assert recorder.record_image(0.54, np.zeros((2, 2, 7), dtype=np.uint8))  # no JPEG
+    [frame] = read_recording(tmp_path / "images.mcap").of(schema.CAMERA)
+    data = np.frombuffer(base64.b64decode(frame.data["data"]), dtype=np.uint8)
+    decoded = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    assert decoded is not None
+    assert decoded.shape == image.shape
+    assert np.abs(decoded.astype(int) - image).mean() < 2.0
+    assert frame.data["format"] == "jpeg"
+
+
 def test_bad_topics_are_refused_at_once(tmp_path):
     with Recorder(tmp_path / "topics.mcap") as recorder:
         with pytest.raises(ValueError, match="unknown topic '/robot/speed'"):

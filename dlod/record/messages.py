@@ -194,10 +194,12 @@ def log_message(level: LogLevel, message: str, name: str = "dlod") -> dict[str, 
 
 
 def _six(values: WrenchLike | Sequence[float] | NDArray[np.float64]) -> Sequence[float]:
-    if isinstance(values, Sequence):
+    if isinstance(values, tuple | list):  # the common case first: ABC checks cost a microsecond
         return values
     if isinstance(values, np.ndarray):
         return values.tolist()  # type: ignore[no-any-return]
+    if isinstance(values, Sequence):
+        return values
     return (*values.force_n, *values.moment_nm)
 
 
@@ -206,4 +208,4 @@ def _named(names: Sequence[str], values: Sequence[float] | None) -> dict[str, fl
         return None
     if len(values) != len(names):
         raise ValueError(f"{len(names)} values expected, not {len(values)}")
-    return {name: float(value) for name, value in zip(names, values, strict=True)}
+    return dict(zip(names, map(float, values), strict=True))

@@ -1,13 +1,15 @@
 """The recorder's child process: the MCAP file, JSON encoding and compression.
 
 ``python -P -m dlod.record.sink DATA_FD STATUS_FD``, started by :mod:`dlod.record.writer`.
-Only the standard library and ``mcap`` are imported here, so the child starts quickly. The
-parent sends ``(path, options, clock_offset_ns, metadata)`` first, then batches of items:
+Only the standard library and ``mcap`` are imported here, so the child starts quickly (OpenCV
+when the first image to encode comes). The parent sends ``(path, options, clock_offset_ns,
+metadata)`` first, then batches of items:
 
 - ``("c", topic, schema_name, schema_json, metadata, stamp)``: a channel, before its first
   message;
 - ``("m", topic, stamp_s, publish_s, payload)``: a message, a dict the child encodes as JSON;
 - ``("f", topic, stamp_s, publish_s, frame_id, format, data)``: a compressed image;
+- ``("i", topic, stamp_s, publish_s, frame_id, quality, image)``: an image to encode as JPEG;
 - ``("d", name, data)``: a metadata record;
 - ``("x", stats)``: the end; ``stats`` (the parent's counts) go into ``dlod.recording.end``.
 
@@ -102,6 +104,8 @@ def run(
         pass
     except OSError as error:  # the file: disk full, removed device
         _send(status, ("error", error.strerror or str(error)), block=False)
+    except Exception as error:  # noqa: BLE001 (a bug here must not cost the file its end)
+        _send(status, ("error", f"recorder failed: {error!r}"), block=False)
     try:
         sink.finish()
     except OSError as error:
@@ -157,6 +161,18 @@ class _Sink:
                     "data": base64.b64encode(data).decode("ascii"),
                 }
                 self._message(topic, stamp_s, publish_s, payload)
+            elif kind == "i":
+                _, topic, stamp_s, publish_s, frame_id, quality, image = item
+                data = _jpeg(image, quality)
+                if data is None:
+                    self._unencodable += 1
+                    continue
+                payload = {
+                    "frame_id": frame_id,
+                    "format": "jpeg",
+                    "data": base64.b64encode(data).decode("ascii"),
+                }
+                self._message(topic, stamp_s, publish_s, payload)
             elif kind == "c":
                 self._channel(*item[1:])
             elif kind == "d":
@@ -208,6 +224,9 @@ class _Sink:
     def _message(
         self, topic: str, stamp_s: float, publish_s: float, payload: Mapping[str, Any]
     ) -> None:
+        if topic not in self._channels:  # never registered: the parent's mistake, not ours
+            self._unencodable += 1
+            return
         channel_id, stamp = self._channels[topic]
         log_ns = self._ns(stamp_s)
         if stamp == "stamp_s":
@@ -229,6 +248,17 @@ class _Sink:
 
     def _ns(self, stamp_s: float) -> int:
         return max(0, round(stamp_s * _NS) + self._offset_ns)
+
+
+def _jpeg(image: Any, quality: int) -> bytes | None:  # noqa: ANN401 (a numpy array)
+    """The image as JPEG; OpenCV is imported on the first one."""
+    import cv2
+
+    try:
+        ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    except cv2.error:
+        return None
+    return bytes(data) if ok else None
 
 
 def _encode(message: Mapping[str, Any]) -> bytes:

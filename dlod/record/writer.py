@@ -4,19 +4,21 @@
 
     async with Recorder("run.mcap", metadata={DETECTORS_METADATA: params}) as recorder:
         recorder.record(WRENCH, sample.stamp_s, wrench_message(sample.raw, sample.tared))
-        recorder.record_frame(frame.stamp_s, jpeg_bytes)
+        recorder.record_image(frame.capture_s, frame.image)  # JPEG encoded in the child
         ...  # the control loop
     # closed: everything recorded is in the file, with its summary; recorder.stats()
 
 **Two processes.** :meth:`Recorder.record` puts a tuple on an in-process queue and returns: no
-serialisation, no I/O, about a microsecond. A sender thread takes batches off the queue and
-pickles them onto a pipe to a child process, which owns the file: JSON encoding, base64 for
-frames, chunk compression (zstd by default) and the MCAP writer all happen there
-(:mod:`dlod.record.sink`). The sender holds the GIL only to pickle a batch, tens of
-microseconds for a tick's messages. The child is a fresh interpreter (``python -P -m
-dlod.record.sink``), started like multiprocessing's ``spawn`` but without it: ``spawn``
-re-imports the parent's ``__main__`` in the child, which starts a second recorder from any
-script without a ``__main__`` guard; and this way the child holds exactly its two pipes.
+serialisation, no I/O, 1-2 µs (the builders of :mod:`dlod.record.messages` take 2-5 µs more).
+A sender thread takes batches off the queue and pickles them onto a pipe to a child process,
+which owns the file: JSON encoding, base64 for frames, chunk compression (zstd by default) and
+the MCAP writer all happen there (:mod:`dlod.record.sink`). The sender holds the GIL only to
+pickle a batch, about 8 µs for a tick's ten messages.
+
+The child is a fresh interpreter (``python -P -m dlod.record.sink``), as multiprocessing's
+``spawn`` would start it, but not through it: ``spawn`` re-imports the parent's ``__main__``
+in the child, which starts a second recorder from any script without a ``__main__`` guard;
+and this way the child holds exactly its two pipes.
 
 **Guarantees** (tested in ``tests/test_record.py``):
 
@@ -30,9 +32,10 @@ script without a ``__main__`` guard; and this way the child holds exactly its tw
 - *both die* (kill -9 of the group, power cut): the file ends without its summary. Everything
   flushed is still read by :func:`dlod.record.reader.read_recording` (``complete`` is False);
   ``mcap recover`` rewrites such a file for Foxglove.
-- *signals*: the child ignores SIGINT and SIGTERM, which a terminal's Ctrl-C and systemd's stop
-  send to the whole process group. The control process stops the robot, records why, and
-  closes the recording; :meth:`close` is also registered with :mod:`atexit`.
+- *signals*: the child runs in a session of its own, so a terminal's Ctrl-C reaches only the
+  control process, and it ignores SIGTERM and SIGINT, which systemd sends to every process of
+  the service. The control process stops the robot, records why, and closes the recording;
+  :meth:`close` is also registered with :mod:`atexit`, for an exception nobody caught.
 
 **Full queue.** Nothing ever waits. When the child falls behind (a slow disk) the queue fills,
 and what does not fit is dropped and counted (:class:`RecorderStats`): frames once
@@ -62,6 +65,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Literal
 
+import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from dlod import __version__
@@ -75,7 +80,7 @@ is then stuck (a disk that does not answer), and memory must stay bounded."""
 BATCH_ITEMS = 512
 """Items per pickled batch: a few ticks' worth, one write to the pipe."""
 BATCH_FRAMES = 4
-"""Frames per batch: about 200 kB of JPEG, so one batch never holds much memory."""
+"""Frames per batch: about 200 kB of JPEG (4 MB of 640 x 480 BGR), never much memory."""
 POLL_S = 0.1
 """The sender wakes at least this often to read the child's reports."""
 
@@ -276,6 +281,19 @@ class Recorder:
         self._queue.put(("f", schema.CAMERA, stamp_s, self._clock(), frame_id, image_format, data))
         return True
 
+    def record_image(
+        self, stamp_s: float, image: NDArray[np.uint8], frame_id: str = "camera", quality: int = 85
+    ) -> bool:
+        """Queue a BGR (or grey) image, as the camera driver delivers it, for ``/camera/jpeg``;
+        the child encodes it as JPEG of this ``quality``. False if it was dropped. The array is
+        pickled later: do not write into it afterwards."""
+        tier = self._tiers.get(schema.CAMERA) or self._register(schema.CAMERA)
+        if not self._admit(tier):
+            return False
+        self._frames_in += 1
+        self._queue.put(("i", schema.CAMERA, stamp_s, self._clock(), frame_id, quality, image))
+        return True
+
     def add_metadata(self, name: str, data: Mapping[str, str]) -> bool:
         """Queue an MCAP metadata record (never dropped while the recorder is open)."""
         if self._state is not _State.OPEN:
@@ -462,7 +480,7 @@ class Recorder:
                     batch.append(("x", self._end_counts()))
                     return batch, frames, True
                 batch.append(item)
-                frames += item[0] == "f"
+                frames += item[0] in ("f", "i")
                 if len(batch) >= BATCH_ITEMS or frames >= BATCH_FRAMES:
                     break
                 item = self._queue.get_nowait()
