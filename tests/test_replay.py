@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +34,7 @@ from dlod.record.replay import replay
 from dlod.record.writer import Recorder, RecorderConfig
 from fakes.signals import damped_release, kinks, with_noise
 
+ROOT = Path(__file__).resolve().parent.parent
 PERIOD_S = 0.01
 N, CONTACT, EDGE, SLIP = 1300, 300, 600, 900
 RESET_AT = 450  # the loop restarts the detectors (a new move)
@@ -191,3 +195,19 @@ def test_a_missing_feature_or_missing_parameters_are_named(recording, tmp_path):
         replay(bare)
     given = DetectorConfig(slope=SlopeChangeParams.hose(), oscillation=OSCILLATION)
     assert replay(bare, config=given).same
+
+
+def test_the_readme_example_records_and_replays_the_same(tmp_path, capsys):
+    path = tmp_path / "hose.mcap"
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "record_example.py"), str(path)],
+        capture_output=True, text=True, check=False,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith(f"wrote {path}: 14640 messages, ")
+    assert done.stdout.endswith(", 0 dropped\n")
+    status, lines, err = replay_cli(capsys, path)
+    assert (status, err) == (0, "")
+    assert lines[-1]["same"] is True
+    assert lines[-1]["replay_change_indexes"] == [301, 601, 899]
