@@ -278,13 +278,15 @@ def _run(
 
 def _key(
     kind: object, change_index: object, change_t_s: object, signature: object
-) -> tuple[Any, ...]:
-    return (
-        kind,
-        change_index,
-        change_t_s,
-        tuple(signature) if isinstance(signature, list | tuple) else signature,
-    )
+) -> tuple[object, ...]:
+    """What an online and a replayed event must share to be the same event."""
+    if isinstance(signature, list):
+        signature = tuple(signature)
+    return (kind, change_index, change_t_s, signature)
+
+
+def _online_key(event: dict[str, Any]) -> tuple[object, ...]:
+    return _key(*(event.get(name) for name in ("kind", "change_index", "change_t_s", "signature")))
 
 
 def _match(
@@ -293,27 +295,22 @@ def _match(
     found: list[tuple[int, TransitionEvent]],
     online: list[dict[str, Any]],
 ) -> tuple[tuple[ReplayedEvent, ...], tuple[bool, ...]]:
-    """Replayed events with their stamps, and which of each side the other side has."""
-    keys_online = Counter(
-        _key(e.get("kind"), e.get("change_index"), e.get("change_t_s"), e.get("signature"))
-        for e in online
-    )
-    available = Counter(keys_online)
+    """Replayed events with their stamps; each side's events that the other side has."""
+    unmatched = Counter(_online_key(e) for e in online)
     replayed = []
     for start, event in found:
         sample, change = start + event.index, start + event.change_index
         key = _key(event.kind, event.change_index, stamps[change], event.signature)
-        matched = available[key] > 0
-        available[key] -= matched
+        matched = unmatched[key] > 0
+        unmatched[key] -= matched
         replayed.append(
             ReplayedEvent(feature, stamps[sample], stamps[change], sample, change, event, matched)
         )
-    keys_replay = Counter(
+    left = Counter(
         _key(e.event.kind, e.event.change_index, e.change_t_s, e.event.signature) for e in replayed
     )
     flags = []
-    for e in online:
-        key = _key(e.get("kind"), e.get("change_index"), e.get("change_t_s"), e.get("signature"))
-        flags.append(keys_replay[key] > 0)
-        keys_replay[key] -= keys_replay[key] > 0
+    for key in map(_online_key, online):
+        flags.append(left[key] > 0)
+        left[key] -= left[key] > 0
     return tuple(replayed), tuple(flags)
