@@ -13,6 +13,7 @@ built-in exception a caller would naturally catch (``ValueError``)::
      |    +-- UnknownFeatureError    (also KeyError): no feature of that name (.name, .known)
      |    +-- TaskFileError          a task file is malformed, invalid or inconsistent (.path,
      |                               .errors: every problem as (line, column, message))
+     |    +-- RecordingFileError     a recording cannot be read, or lacks what was asked (.path)
      +-- MissingExtraError           (also ImportError): an optional package is not installed
      +-- OutputError                 a result cannot be written (.path)
      +-- DeviceError                 a robot, sensor or camera misbehaves (.device)
@@ -122,6 +123,14 @@ class TaskFileError(InputError):
         super().__init__(
             "\n".join(f"{self.path}:{line}:{column}: {text}" for line, column, text in self.errors)
         )
+
+
+class RecordingFileError(InputError):
+    """A recording (MCAP) cannot be read, or does not hold what was asked of it."""
+
+    def __init__(self, path: Path | str, message: str) -> None:
+        self.path = Path(path)
+        super().__init__(f"{self.path}: {message}")
 
 
 class MissingExtraError(DlodError, ImportError):
