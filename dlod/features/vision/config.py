@@ -30,7 +30,7 @@ class VisionConfig(BaseModel):
         description="binarisation floor, grey levels: differences below it are never workpiece",
     )
     mean_factor: float = Field(
-        4.0,
+        3.0,
         ge=0,
         le=100,
         description="the floor is at least this times the mean grey value of the difference "
