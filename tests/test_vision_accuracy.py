@@ -225,7 +225,9 @@ def test_the_reference_follows_slow_illumination_drift(scenes):
         assert_accurate(pipeline.process(rendering.image_bgr), rendering, pipeline.mask)
         background = rendering.reference_bgr.astype(np.int16)
         stale.append(np.abs(first.reference_bgr - background)[away].mean())
-        kept.append(np.abs(pipeline.reference.astype(np.int16) - background)[away].mean())
+        reference = pipeline.reference
+        assert reference is not None
+        kept.append(np.abs(reference.astype(np.int16) - background)[away].mean())
     assert max(gains) - min(gains) > 0.1  # the drift was real
     assert pipeline.refreshed == 80
     assert max(stale) > 8  # the first reference drifted far from the background
@@ -234,7 +236,8 @@ def test_the_reference_follows_slow_illumination_drift(scenes):
 
 def test_an_empty_scene_has_no_workpiece(renderer, scenes):
     scene = scenes["arch-onto-ceiling", 5.05]
-    gone = dataclasses.replace(scene, dlo_centreline_w_m=scene.dlo_centreline_w_m + [0, 0, 2.0])
+    away = scene.dlo_centreline_w_m + np.array([0.0, 0.0, 2.0])  # 2 m up: out of view
+    gone = dataclasses.replace(scene, dlo_centreline_w_m=away)
     rendering = renderer.render(gone)
     assert not rendering.mask.any()
     pipeline = VisionPipeline(VisionConfig(), rendering.reference_bgr)
