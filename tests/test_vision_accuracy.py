@@ -130,9 +130,12 @@ def gt_pieces(rendering: Rendering) -> int:
     return count - 1
 
 
-def assert_accurate(features, rendering: Rendering, mask: np.ndarray, min_iou: float = MIN_IOU):
+def assert_accurate(
+    features, rendering: Rendering, mask: np.ndarray | None, min_iou: float = MIN_IOU
+):
     truth = centreline(rendering)
     assert features.valid, features.reason
+    assert mask is not None
     assert iou(mask, rendering.mask) >= min_iou
     end_error = np.hypot(*(np.asarray(features.p) - truth[-1]))
     assert end_error <= MAX_END_ERROR_PX
