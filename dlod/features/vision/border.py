@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 Points = NDArray[np.float64]  # (n, 2): u, v
 
-SMOOTHING_SAMPLES = 1.0  # Gaussian sigma along the centre line (a sample is 2-4 px)
+SMOOTHING_SAMPLES = 2.0  # Gaussian sigma along the centre line, in samples (a sample is 2-4 px)
 WINDOW_MARGIN_PX = 3  # pairing window beyond the border lines' length difference and width
 PAIR_STRIDE = 3  # every third border point is paired: a centre-line point every 2-4 px
 

@@ -78,6 +78,12 @@ class VisionConfig(BaseModel):
         description="u_min, v_min, u_max, v_max of the image region the gripped end is in (from "
         "the camera calibration); None: the end nearer the left image border is the gripped one",
     )
+    max_grip_step_px: float = Field(
+        30.0,
+        gt=0,
+        description="the gripped end moves less than this from frame to frame: a pipeline takes "
+        "the end nearest the last frame's gripped end, and the gripper region only without one",
+    )
     border_margin_px: int = Field(
         1,
         ge=0,

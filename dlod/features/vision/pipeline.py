@@ -70,11 +70,14 @@ def analyse(
     reference: Image | None = None,
     config: VisionConfig | None = None,
     workspace: Workspace | None = None,
+    *,
+    gripped_near_px: Points | None = None,
 ) -> tuple[Segmentation, VisionFeatures]:
     """Segmentation and features of a frame (what :func:`segment` and :func:`extract` return).
 
     ``workspace`` holds the frame-sized images to reuse (a pipeline passes its own); the
     segmentation's images are the workspace's, overwritten by the next frame.
+    ``gripped_near_px``: where the gripped end was a frame before (see ``max_grip_step_px``).
 
     :raises ValueError: the image is not 8-bit grey or BGR, or the reference does not match it.
     """
@@ -87,7 +90,7 @@ def analyse(
         _check(reference, "reference")
     diff = difference(image, reference, workspace)
     segmentation = segment_difference(diff, config, workspace)
-    return segmentation, _features(segmentation, config)
+    return segmentation, _features(segmentation, config, gripped_near_px)
 
 
 class VisionPipeline:
@@ -114,6 +117,7 @@ class VisionPipeline:
         self._reference_shape: tuple[int, ...] = ()
         self._workspace = Workspace()
         self._width_px: float | None = None  # the workpiece's in the last valid frame
+        self._gripped_px: Points | None = None  # its gripped end
         self.mask: Grey | None = None  # of the last frame (overwritten by the next)
         self.refreshed = 0  # frames taken into the reference
         if reference is not None:
@@ -151,8 +155,11 @@ class VisionPipeline:
                 workspace.mask.fill(0)
                 self.mask = workspace.mask
                 return VisionFeatures(VisionStatus.NO_REFERENCE, NO_REFERENCE_REASON)
-            segmentation, features = analyse(image, None, self.config, workspace)
+            segmentation, features = analyse(
+                image, None, self.config, workspace, gripped_near_px=self._gripped_px
+            )
             self.mask = segmentation.mask
+            self._track(segmentation, features)
             return features
         if image.shape != self._reference_shape:
             raise ValueError(
@@ -160,12 +167,18 @@ class VisionPipeline:
             )
         diff = difference_of_planes(workspace.split(image), self._reference, workspace)
         segmentation = segment_difference(diff, self.config, workspace, self._width_px)
-        features = _features(segmentation, self.config)
+        features = _features(segmentation, self.config, self._gripped_px)
         self.mask = segmentation.mask
-        self._width_px = segmentation.width_px if features.valid else None
+        self._track(segmentation, features)
         if self.config.refresh_reference and features.status in REFRESHING:
             self._refresh(segmentation)
         return features
+
+    def _track(self, segmentation: Segmentation, features: VisionFeatures) -> None:
+        """Remember the valid frame's width and gripped end for the next frame."""
+        if features.valid:
+            self._width_px = segmentation.width_px
+            self._gripped_px = np.array(features.gripped_end_px)
 
     def _refresh(self, segmentation: Segmentation) -> None:
         """The frame's channels become the reference, but near the workpiece the old one stays."""
@@ -194,8 +207,11 @@ def _square(radius: int) -> NDArray[np.uint8]:
     return np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)  # separable: fast to dilate by
 
 
-def _features(segmentation: Segmentation, config: VisionConfig) -> VisionFeatures:
-    """The features of the one workpiece, or why there are none."""
+def _features(
+    segmentation: Segmentation, config: VisionConfig, gripped_near_px: Points | None = None
+) -> VisionFeatures:
+    """The features of the one workpiece, or why there are none; ``gripped_near_px``: where
+    the gripped end was in the frame before."""
     pieces = segmentation.pieces
     if not pieces:
         reason = f"nothing differs from the background by {segmentation.floor:.0f} grey levels"
@@ -224,7 +240,7 @@ def _features(segmentation: Segmentation, config: VisionConfig) -> VisionFeature
     if outside is not None:
         reason = f"the workpiece reaches the image border at {outside}"
         return _refused(VisionStatus.LEAVES_IMAGE, reason, segmentation)
-    ordered = _gripped_first(line.points_px, config)
+    ordered = _gripped_first(line.points_px, config, gripped_near_px)
     if ordered is None:
         ends = ", ".join(f"({u:.0f}, {v:.0f})" for u, v in line.points_px[[0, -1]])
         reason = f"neither end ({ends}) is in the gripper region {config.gripper_region_px}"
@@ -263,12 +279,20 @@ def _at_border(
     return None if len(hits) == 0 else (int(u[hits[0]]), int(v[hits[0]]))
 
 
-def _gripped_first(line: Points, config: VisionConfig) -> Points | None:
+def _gripped_first(
+    line: Points, config: VisionConfig, near_px: Points | None = None
+) -> Points | None:
     """The centre line from its gripped end; None if neither end is in the gripper region.
 
-    Without a region the end nearer the left image border is the gripped one.
+    The end within ``max_grip_step_px`` of where the gripped end was a frame before (nearer
+    of the two) is the gripped end; else the end in the gripper region; without a region the
+    end nearer the left image border.
     """
     first, last = line[0], line[-1]
+    if near_px is not None:
+        to_first, to_last = (float(np.hypot(*(end - near_px))) for end in (first, last))
+        if min(to_first, to_last) <= config.max_grip_step_px:
+            return line if to_first <= to_last else line[::-1]
     region = config.gripper_region_px
     if region is None:
         return line if (first[0], first[1]) <= (last[0], last[1]) else line[::-1]
