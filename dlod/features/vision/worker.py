@@ -57,6 +57,7 @@ _logger = logging.getLogger(__name__)
 SPAWN_TIMEOUT_S = 20.0  # a fresh interpreter importing numpy, OpenCV and pydantic, on a busy box
 STOP_GRACE_S = 3.0  # beyond the camera's read timeout, for the child to close it and exit
 KILL_GRACE_S = 1.0  # after terminate(), before kill()
+EXIT_STATUS_WAIT_S = 0.5  # the sentinel fires as the child's fds close, a moment before its end
 LOCK_TIMEOUT_S = 0.05  # the child holds the slot's lock for one copy of a few kilobytes
 SLOT_OVERHEAD = 64 * 1024  # pickled sample beyond its arrays (strings, field names)
 _HEADER = struct.Struct("<QI")  # slot: sequence number (1, 2, ...; 0 = empty), payload length
@@ -417,6 +418,7 @@ class VisionWorker(Device):
         if self._closed:
             return
         self._on_sample()  # a last sample written before the end
+        process.join(timeout=EXIT_STATUS_WAIT_S)  # its fds close before it can be waited for
         code = self._exit_code = process.exitcode
         why = self._last_error or ("no error reported" if code == 0 else "killed or crashed")
         reason = f"the worker exited with code {code} ({why})"
