@@ -332,3 +332,31 @@ def test_a_refused_frame_leaves_the_reference_alone():
     off = VisionPipeline(VisionConfig(refresh_reference=False), reference)
     off.process(scene([LINE])[0])
     assert np.array_equal(np.asarray(off.reference), reference)
+
+
+@pytest.mark.parametrize(
+    "shape",
+    [
+        [LINE, straight((300, 100), (300, 380))],
+        [LINE, straight((300, 240), (360, 420))],
+        [LINE, straight((150, 230), (450, 320))],
+    ],
+    ids=["crossing", "branch", "touching"],
+)
+def test_outlines_that_are_not_one_dlo_are_refused(shape):
+    image, reference = scene(shape)
+    features = extract(image, reference)
+    assert not features.valid
+    assert features.status in (VisionStatus.NOT_A_DLO, VisionStatus.CROSSES_ITSELF)
+
+
+def test_a_fold_is_refused_where_the_width_is_known():
+    """Folded back onto itself the hose looks like one twice as wide: only the known width
+    tells them apart."""
+    fold = np.concatenate([straight((100, 200), (500, 200)), straight((500, 209), (150, 209))])
+    image, reference = scene([fold])
+    assert extract(image, reference).valid  # without the width: a wide DLO
+    known = extract(image, reference, VisionConfig(expected_width_px=10))
+    assert known.status is VisionStatus.NOT_A_DLO
+    assert "fold" in known.reason
+    assert extract(*scene([LINE]), VisionConfig(expected_width_px=10)).valid

@@ -10,17 +10,22 @@ tips, and the two lines are paired into the centre line:
    ``2k`` apart. ``k`` is a little more than the width. The smallest such chord is one tip, the
    smallest at least a quarter of the border away the other. The inner side of a hairpin bend
    turns the other way and is never taken for a tip.
-2. **Border lines.** The border from tip to tip one way and the other way, both resampled every
-   pixel and running from the first tip to the second.
-3. **Centre line.** Each point of the longer line is paired with its nearest point on the other
-   line within a window around the proportional position (pairs never run backwards), and the
-   pair's mid-point is a centre-line point. The nearest point across a bend is the radial one,
-   so the mid-points follow the centre of bends. Mid-points within half a width of a tip lie on
-   the end cap; they are replaced by the end point, half a width inside the tip along the line.
-   For a wire one or two pixels wide both border lines run over the same pixels and the centre
-   line is that chain of pixels.
-4. **Base points** lie on the (lightly smoothed) centre line at equal Manhattan distance along
-   it, ``spacing_px``, the last one at the end of the line.
+2. **Border lines.** The border from tip to tip one way and the other way, both running from
+   the first tip to the second (8-connected border pixels, 1 to 1.4 px apart).
+3. **Centre line.** Every third point of the longer line is paired with its nearest point on
+   the other line within a window around the proportional position (pairs never run
+   backwards), and the pair's mid-point is a centre-line point. The nearest point across a
+   bend is the radial one, so the mid-points follow the centre of bends. Mid-points within half
+   a width of a tip lie on the end cap; they are replaced by the end point, half a width
+   inside the tip along the line. For a wire one or two pixels wide both border lines run over
+   the same pixels and the centre line is that chain of pixels.
+4. **Checks.** Border lines of very different length, a median gap unlike the piece's width
+   (its area over its length), or pairs that part by more than twice the width over more than
+   a width mean the outline is not one DLO's (a crossing, a branch, two DLOs touching): it is
+   refused, never averaged into a curve. A DLO folded onto itself looks like one twice as
+   wide; ``expected_width_px`` (in the pipeline) tells them apart.
+5. **Base points** lie on the (smoothed) centre line at equal Manhattan distance along it,
+   ``spacing_px``, the last one at the end of the line.
 
 Pairing both border lines is the refinement over following one of them: a point on one border
 line is half a width off the centre line, which the features of a thick hose would carry.
@@ -40,6 +45,8 @@ Points = NDArray[np.float64]  # (n, 2): u, v
 SMOOTHING_SAMPLES = 2.0  # Gaussian sigma along the centre line, in samples (a sample is 2-4 px)
 WINDOW_MARGIN_PX = 3  # pairing window beyond the border lines' length difference and width
 PAIR_STRIDE = 3  # every third border point is paired: a centre-line point every 2-4 px
+MIN_SIDE_RATIO = 0.5  # the shorter border line between the tips is at least this long a part
+BRANCH_MARGIN_PX = 3  # the border lines may part by twice the width and this (pixel noise)
 
 
 class NotACurveError(Exception):
@@ -70,9 +77,15 @@ def centre_line(contour: NDArray[np.int32], width_hint_px: float) -> CentreLine:
     side_b = _cyclic(border, second, first)[::-1]
     if len(side_a) < len(side_b):
         side_a, side_b = side_b, side_a
+    if len(side_b) < MIN_SIDE_RATIO * len(side_a):
+        raise NotACurveError(
+            f"the border lines between the ends are {len(side_a)} and {len(side_b)} px long: "
+            "the ends are not a DLO's two tips"
+        )
     middle, gaps = _pair(side_a, side_b, width_hint_px)
     inner = gaps[len(gaps) // 4 : max(len(gaps) * 3 // 4, len(gaps) // 4 + 1)]
-    width = float(np.median(inner))
+    width = float(np.partition(inner, len(inner) // 2)[len(inner) // 2])  # the median
+    _check_parallel(gaps, width, width_hint_px - 1.0)
     tips = border[[first, second]]
     points = _with_ends(middle, tips, width / 2)
     return CentreLine(_smooth(points), tips, width + 1.0)
@@ -106,10 +119,8 @@ def _tips(border: Points, k: int) -> tuple[int, int]:
     """Indices of the two tips: the shortest convex chords over ``2k`` border steps."""
     n = len(border)
     ring = np.concatenate([border[-k:], border, border[:k]])
-    before, after = ring[:n], ring[2 * k :]
-    incoming, outgoing = border - before, after - border
-    chord_u, chord_v = incoming[:, 0] + outgoing[:, 0], incoming[:, 1] + outgoing[:, 1]
-    chord = np.hypot(chord_u, chord_v)
+    incoming, outgoing = border - ring[:n], ring[2 * k :] - border
+    chord = np.hypot(*(incoming + outgoing).T)
     turn = incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0]
     turn *= _orientation(border)
     score = np.where(turn >= -0.5 * k, chord, np.inf)  # concave (inner side of a bend): no tip
@@ -117,7 +128,7 @@ def _tips(border: Points, k: int) -> tuple[int, int]:
     offset = np.abs(np.arange(n) - first)
     score[np.minimum(offset, n - offset) < n // 4] = np.inf
     second = int(np.argmin(score))
-    if not np.isfinite(score[second]) or chord[first] >= 2 * k - 1 or chord[second] >= 2 * k - 1:
+    if max(chord[first], score[second]) >= 2 * k - 1:  # no turn back, or only one
         raise NotACurveError("the border has no two ends that turn back")
     return first, second
 
@@ -127,6 +138,23 @@ def _orientation(border: Points) -> float:
     u, v = border[:, 0], border[:, 1]
     twice_area = float(np.dot(u[:-1], v[1:]) - np.dot(v[:-1], u[1:]) + u[-1] * v[0] - v[-1] * u[0])
     return math.copysign(1.0, twice_area)
+
+
+def _check_parallel(gaps: NDArray[np.float64], median: float, expected: float) -> None:
+    """The border lines keep the distance the piece's width says (``expected``, between border
+    pixel centres): where they part by more than twice that, something branches off."""
+    if abs(median - expected) > 0.5 * expected + BRANCH_MARGIN_PX:
+        raise NotACurveError(
+            f"the border lines are {median:.0f} px apart where the piece is {expected:.0f} px "
+            "wide: a crossing, a branch or two DLOs touching"
+        )
+    wide = gaps > 2 * max(expected, median) + BRANCH_MARGIN_PX
+    stretch = int(wide.sum()) * PAIR_STRIDE  # about that many pixels of border
+    if stretch > 2 * expected + BRANCH_MARGIN_PX:
+        raise NotACurveError(
+            f"the border lines part by up to {gaps.max():.0f} px (width {expected + 1:.0f} px) "
+            f"over {stretch} px: a branch, a crossing or two DLOs touching"
+        )
 
 
 def _cyclic(border: Points, start: int, stop: int) -> Points:
@@ -164,36 +192,36 @@ def _nearest(
 def _with_ends(middle: Points, tips: Points, half_width: float) -> Points:
     """The mid-points without the end caps, with the end points half a width inside the tips.
 
-    Mid-points closer to a tip than half a width (and a pixel) lie on its end cap; only the
-    first and last few are looked at (the caps are at the ends of the pairing).
+    Mid-points closer to a tip than half a width and a pixel lie on its end cap. The end point
+    is half a width from the tip towards the first mid-point a width and two pixels in (the
+    axis of the end). Only the first and last few mid-points are looked at: the caps are there.
     """
-    reach = half_width + 1.0
-    look = min(len(middle), math.ceil(4 * reach) + 8)
-    start = _first_beyond(middle[:look], tips[0], reach)
-    stop = len(middle) - _first_beyond(middle[::-1][:look], tips[1], reach)
-    kept = middle[start:stop]
-    if len(kept) == 0:
+    look = min(len(middle), math.ceil(4 * half_width) + 16)
+    head, tail = middle[:look], middle[::-1][:look]
+    from_first = np.hypot(head[:, 0] - tips[0, 0], head[:, 1] - tips[0, 1])
+    from_second = np.hypot(tail[:, 0] - tips[1, 0], tail[:, 1] - tips[1, 1])
+    start = _first_above(from_first, half_width + 1.0)
+    stop = len(middle) - _first_above(from_second, half_width + 1.0)
+    if start >= stop:
         raise NotACurveError("the border lines meet everywhere: no centre line between the tips")
-    first, last = _end(tips[0], kept, half_width), _end(tips[1], kept[::-1], half_width)
-    start = _first_beyond(kept[:look], first, 0.5)
-    stop = len(kept) - _first_beyond(kept[::-1][:look], last, 0.5)
-    return np.concatenate([first[None], kept[start:stop], last[None]])
+    axis = 2 * half_width + 2
+    first = _towards(tips[0], head[min(_first_above(from_first, axis), look - 1)], half_width)
+    last = _towards(tips[1], tail[min(_first_above(from_second, axis), look - 1)], half_width)
+    return np.concatenate([first[None], middle[start:stop], last[None]])
 
 
-def _first_beyond(points: Points, tip: Points, distance: float) -> int:
-    """Index of the first point farther than ``distance`` from ``tip`` (len if none)."""
-    far = np.hypot(points[:, 0] - tip[0], points[:, 1] - tip[1]) > distance
-    return int(np.argmax(far)) if far.any() else len(points)
+def _first_above(values: NDArray[np.float64], limit: float) -> int:
+    """Index of the first value above ``limit`` (len if none)."""
+    above = values > limit
+    index = int(np.argmax(above))
+    return index if above[index] else len(values)
 
 
-def _end(tip: Points, line: Points, half_width: float) -> Points:
-    """The end point: half a width from the tip, towards the line a width further in."""
-    look = line[: math.ceil(4 * half_width) + 16]
-    index = _first_beyond(look, tip, 2 * half_width + 2)
-    towards = look[min(index, len(look) - 1)]
-    direction = towards - tip
+def _towards(tip: Points, point: Points, distance: float) -> Points:
+    """The point ``distance`` from ``tip`` towards ``point``."""
+    direction = point - tip
     norm = math.hypot(direction[0], direction[1])
-    return tip + direction * (half_width / norm) if norm > 0 else tip.copy()
+    return tip + direction * (distance / norm) if norm > 0 else tip.copy()
 
 
 def _smooth(points: Points) -> Points:

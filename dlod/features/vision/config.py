@@ -58,6 +58,16 @@ class VisionConfig(BaseModel):
         description="the widest DLO the camera sees; sizes the local windows and the "
         "single-frame background filter",
     )
+    expected_width_px: float | None = Field(
+        None,
+        gt=0,
+        description="the DLO's width in the image (from its diameter and the calibration); a "
+        "workpiece wider or narrower by more than width_tolerance is refused (a fold, two DLOs "
+        "side by side, another object); None: not checked",
+    )
+    width_tolerance: float = Field(
+        0.5, gt=0, le=10, description="relative tolerance of expected_width_px"
+    )
     min_area_px: int = Field(
         30, ge=1, description="a piece of the difference image smaller than this is noise"
     )

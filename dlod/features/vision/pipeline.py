@@ -90,7 +90,7 @@ def analyse(
         _check(reference, "reference")
     diff = difference(image, reference, workspace)
     segmentation = segment_difference(diff, config, workspace)
-    return segmentation, _features(segmentation, config, gripped_near_px)
+    return segmentation, features_from(segmentation, config, gripped_near_px)
 
 
 class VisionPipeline:
@@ -116,8 +116,7 @@ class VisionPipeline:
         self._reference: Planes | None = None
         self._reference_shape: tuple[int, ...] = ()
         self._workspace = Workspace()
-        self._width_px: float | None = None  # the workpiece's in the last valid frame
-        self._gripped_px: Points | None = None  # its gripped end
+        self._gripped_px: Points | None = None  # the gripped end in the last valid frame
         self.mask: Grey | None = None  # of the last frame (overwritten by the next)
         self.refreshed = 0  # frames taken into the reference
         if reference is not None:
@@ -166,8 +165,8 @@ class VisionPipeline:
                 f"image {image.shape} and reference {self._reference_shape} differ in shape"
             )
         diff = difference_of_planes(workspace.split(image), self._reference, workspace)
-        segmentation = segment_difference(diff, self.config, workspace, self._width_px)
-        features = _features(segmentation, self.config, self._gripped_px)
+        segmentation = segment_difference(diff, self.config, workspace)
+        features = features_from(segmentation, self.config, self._gripped_px)
         self.mask = segmentation.mask
         self._track(segmentation, features)
         if self.config.refresh_reference and features.status in REFRESHING:
@@ -175,9 +174,8 @@ class VisionPipeline:
         return features
 
     def _track(self, segmentation: Segmentation, features: VisionFeatures) -> None:
-        """Remember the valid frame's width and gripped end for the next frame."""
+        """Remember the valid frame's gripped end for the next frame."""
         if features.valid:
-            self._width_px = segmentation.width_px
             self._gripped_px = np.array(features.gripped_end_px)
 
     def _refresh(self, segmentation: Segmentation) -> None:
@@ -207,11 +205,11 @@ def _square(radius: int) -> NDArray[np.uint8]:
     return np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)  # separable: fast to dilate by
 
 
-def _features(
+def features_from(
     segmentation: Segmentation, config: VisionConfig, gripped_near_px: Points | None = None
 ) -> VisionFeatures:
-    """The features of the one workpiece, or why there are none; ``gripped_near_px``: where
-    the gripped end was in the frame before."""
+    """The features of a segmentation's one workpiece, or why there are none (the second half
+    of :func:`analyse`); ``gripped_near_px``: where the gripped end was a frame before."""
     pieces = segmentation.pieces
     if not pieces:
         reason = f"nothing differs from the background by {segmentation.floor:.0f} grey levels"
@@ -229,11 +227,12 @@ def _features(
         line = centre_line(workpiece.contour, segmentation.width_px)
     except NotACurveError as error:
         return _refused(VisionStatus.NOT_A_DLO, str(error), segmentation)
-    if len(line.points_px) < 2:
-        return _refused(VisionStatus.NOT_A_DLO, "no centre line", segmentation)
-    length = float(np.hypot(*np.diff(line.points_px, axis=0).T).sum())
-    if length < config.min_elongation * line.width_px:
-        reason = f"{length:.0f} px long and {line.width_px:.0f} px wide: not a linear object"
+    expected = config.expected_width_px
+    if expected is not None and abs(line.width_px - expected) > config.width_tolerance * expected:
+        reason = (
+            f"{line.width_px:.1f} px wide where the DLO is {expected:.1f} px: a fold, two DLOs "
+            "side by side or another object"
+        )
         return _refused(VisionStatus.NOT_A_DLO, reason, segmentation)
     height, width = segmentation.mask.shape
     outside = _at_border(workpiece.contour, (width, height), config)
@@ -249,7 +248,7 @@ def _features(
     if len(base) > config.max_base_points:
         reason = f"{len(base)} base points, more than max_base_points {config.max_base_points}"
         return _refused(VisionStatus.NOT_A_DLO, reason, segmentation)
-    return measure(
+    features = measure(
         base,
         ordered,
         config.tangent_px,
@@ -257,6 +256,10 @@ def _features(
         pieces=len(pieces),
         threshold=segmentation.floor,
     )
+    if features.length_px < config.min_elongation * line.width_px:
+        reason = f"{features.length_px:.0f} px long, {line.width_px:.0f} px wide: not a DLO"
+        return _refused(VisionStatus.NOT_A_DLO, reason, segmentation)
+    return features
 
 
 def _refused(status: VisionStatus, reason: str, segmentation: Segmentation) -> VisionFeatures:

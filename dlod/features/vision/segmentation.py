@@ -46,8 +46,9 @@ Contour = NDArray[np.int32]  # (n, 2): u, v of border pixels, in order
 BACKGROUND_KERNEL = 5  # median window on the shrunken frame, in shrunken pixels
 BACKGROUND_REACH = 2.4  # the median window spans this many times max_width_px
 MAX_EDGE_RATIO = 0.9  # the thinnest lines keep at least a tenth of their peak as margin
-WIDTH_ITERATIONS = 2  # re-estimates of a thin DLO's width (from 3 px down it settles in two)
-RATIO_SETTLED = 0.005  # a level that moved less than this is not computed again
+WIDTH_PASSES = 3  # local binarisations of a thin DLO (see _refine)
+RATIO_SETTLED = 0.005  # an edge level that moved less than this is not applied again
+COVERED = 0.9  # the local piece is the workpiece if it is at least this long a part of it
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,7 +94,7 @@ class Workspace:
     def __init__(self) -> None:
         self.shape: tuple[int, ...] = ()
         self.frame: Planes = []  # the frame's channels
-        self.absolute: Planes = []  # |frame - reference| per channel
+        self.scratch = np.zeros(0, np.uint8)  # one channel's |frame - reference|
         self.difference = np.zeros(0, np.uint8)
         self.binary = np.zeros(0, np.uint8)
         self.mask = np.zeros(0, np.uint8)
@@ -106,7 +107,7 @@ class Workspace:
         height, width = shape[:2]
         channels = shape[2] if len(shape) == 3 else 1
         self.frame = [np.zeros((height, width), np.uint8) for _ in range(channels)]
-        self.absolute = [np.zeros((height, width), np.uint8) for _ in range(channels)]
+        self.scratch = np.zeros((height, width), np.uint8)
         self.fit_grey((height, width))
 
     def fit_grey(self, size: tuple[int, ...]) -> None:
@@ -150,11 +151,11 @@ def difference_of_planes(frame: Planes, reference: Planes, workspace: Workspace)
     if len(frame) == 1:
         cv2.absdiff(frame[0], reference[0], dst=out)
         return out
-    for plane, background, absolute in zip(frame, reference, workspace.absolute, strict=True):
-        cv2.absdiff(plane, background, dst=absolute)
-    cv2.max(workspace.absolute[0], workspace.absolute[1], dst=out)
-    for absolute in workspace.absolute[2:]:
-        cv2.max(out, absolute, dst=out)
+    cv2.absdiff(frame[0], reference[0], dst=out)
+    scratch = workspace.scratch  # one plane at a time: less to keep in the cache
+    for plane, background in zip(frame[1:], reference[1:], strict=True):
+        cv2.absdiff(plane, background, dst=scratch)
+        cv2.max(out, scratch, dst=out)
     return out
 
 
@@ -177,16 +178,9 @@ def floor_threshold(diff: Grey, config: VisionConfig) -> float:
 
 
 def segment_difference(
-    diff: Grey,
-    config: VisionConfig,
-    workspace: Workspace | None = None,
-    width_hint_px: float | None = None,
+    diff: Grey, config: VisionConfig, workspace: Workspace | None = None
 ) -> Segmentation:
-    """Floor, pieces, local binarisation and holes of a difference image (see the module).
-
-    ``width_hint_px``: the workpiece's width in the frame before, where the search for the
-    edge level of a thin DLO starts (it then settles in one pass instead of three).
-    """
+    """Floor, pieces, local binarisation and holes of a difference image (see the module)."""
     workspace = workspace or Workspace()
     workspace.fit_grey(diff.shape)
     floor = floor_threshold(diff, config)
@@ -201,7 +195,7 @@ def segment_difference(
             cv2.bitwise_and(mask, binary, dst=mask)
         everywhere = (slice(0, diff.shape[0]), slice(0, diff.shape[1]))
         return Segmentation(diff, floor, pieces, None, (), mask, math.nan, everywhere)
-    workpiece, holes, width, roi = _refine(diff, binary, pieces[0], config, mask, width_hint_px)
+    workpiece, holes, width, roi = _refine(diff, binary, pieces[0], config, mask)
     return Segmentation(diff, floor, pieces, workpiece, holes, mask, width, roi)
 
 
@@ -230,12 +224,7 @@ def edge_ratio(width_px: float, config: VisionConfig) -> float:
 
 
 def _refine(
-    diff: Grey,
-    binary: Grey,
-    piece: Piece,
-    config: VisionConfig,
-    mask: Grey,
-    width_hint_px: float | None = None,
+    diff: Grey, binary: Grey, piece: Piece, config: VisionConfig, mask: Grey
 ) -> tuple[Piece, tuple[Piece, ...], float, tuple[slice, slice]]:
     """Local binarisation around the one piece: its border, large holes, width and region; its
     pixels are drawn into ``mask`` (all zero before)."""
@@ -244,11 +233,13 @@ def _refine(
     u, v, w, h = cv2.boundingRect(piece.contour)
     u0, v0 = max(u - reach, 0), max(v - reach, 0)
     roi = (slice(v0, min(v + h + reach, height)), slice(u0, min(u + w + reach, width)))
-    local = diff[roi]
+    local, floor_roi = diff[roi], binary[roi]
     peak = cv2.dilate(local, np.ones((2 * reach + 1, 2 * reach + 1), np.uint8))
-    floor_roi = binary[roi]
-    strip, ratio = width_hint_px or piece.width_px, math.nan
-    for _ in range(WIDTH_ITERATIONS + 1):
+    # The edge level depends on the width, which the level measures: a few passes from the
+    # floor's width (wide DLOs settle at once). Always from the floor's width, never from the
+    # frame before: the passes drift on (to a mask of the peak pixels only) if continued.
+    strip, ratio = piece.width_px, math.nan
+    for _ in range(WIDTH_PASSES):
         previous, ratio = ratio, edge_ratio(strip, config)
         if abs(ratio - previous) < RATIO_SETTLED:
             break
@@ -259,7 +250,7 @@ def _refine(
         strip = cv2.countNonZero(inside) / piece.length_px
     largest_hole = max(config.max_width_px, piece.width_px) ** 2
     found = _outer_with_holes(inside, (u0, v0), config.min_area_px, largest_hole)
-    if len(found) == 1:
+    if len(found) == 1 and found[0][0].length_px >= COVERED * piece.length_px:
         refined, holes = found[0]
         _fill(mask[roi], refined, holes, (u0, v0))
         return refined, holes, strip, roi
