@@ -15,6 +15,7 @@ from dlod.features.vision import (
     VisionPipeline,
     VisionStatus,
     curvature,
+    draw_features,
     extract,
     segment,
 )
@@ -360,3 +361,16 @@ def test_a_fold_is_refused_where_the_width_is_known():
     assert known.status is VisionStatus.NOT_A_DLO
     assert "fold" in known.reason
     assert extract(*scene([LINE]), VisionConfig(expected_width_px=10)).valid
+
+
+def test_the_features_drawn_on_the_frame():
+    image, reference = scene([LINE])
+    features = extract(image, reference, VisionConfig(gripper_region_px=LEFT))
+    picture = draw_features(image, features, segment(image, reference), title="drawn")
+    assert picture.dtype == np.uint8
+    assert picture.shape[1] == 2 * SIZE[1]
+    assert picture.shape[0] > 2 * SIZE[0]  # and the legend below
+    u, v = np.rint(np.asarray(features.p) * 2).astype(int)
+    assert tuple(picture[v, u]) == (0, 0, 255)  # the free end: a red disc
+    refused = draw_features(image[..., 0], extract(*scene([])))  # a grey frame, nothing in it
+    assert refused.shape == picture.shape

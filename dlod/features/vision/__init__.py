@@ -16,16 +16,22 @@ pipeline in a child process fed by the camera), ``draw`` (base points and featur
 """
 
 from dlod.features.vision.config import VisionConfig
+from dlod.features.vision.draw import draw_features
 from dlod.features.vision.features import VisionFeatures, VisionStatus, curvature
 from dlod.features.vision.pipeline import VisionPipeline, analyse, extract, segment
+from dlod.features.vision.worker import VisionSample, VisionWorker, VisionWorkerStats
 
 __all__ = [
     "VisionConfig",
     "VisionFeatures",
     "VisionPipeline",
+    "VisionSample",
     "VisionStatus",
+    "VisionWorker",
+    "VisionWorkerStats",
     "analyse",
     "curvature",
+    "draw_features",
     "extract",
     "segment",
 ]
