@@ -12,8 +12,9 @@ task and the 1 mm wire sliding its end off a face; and the real rope photograph
 - the three stages of ``process`` timed one by one: difference image; segmentation (floor,
   pieces, local binarisation, holes); curve and features.
 
-The process is pinned to one core and OpenCV to one thread; frames are visited in order,
-``--passes`` times. Reported: p50, p99 and max per frame, in ms.
+The process is pinned to one core and OpenCV to one thread; the frames are visited forth and
+back (the motion stays continuous), ``--passes`` times. Reported: p50, p99 and max per frame,
+in ms, and how many frames gave a valid curve.
 
     python bench/vision_bench.py             # 100 frames per scenario, 10 passes: ~1 min
     python bench/vision_bench.py --quick     # 20 frames, 3 passes
@@ -104,6 +105,7 @@ def _scenario_frames(name: str, count: int) -> Frames:
 
 
 def _report(title: str, frames: Frames, passes: int) -> None:
+    frames = frames + frames[::-1]  # forth and back: the motion stays continuous over passes
     images = [image for image, _, _ in frames]
     config = frames[0][2]
     pipeline = VisionPipeline(config, frames[0][1])
