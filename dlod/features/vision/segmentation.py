@@ -19,9 +19,12 @@ shrunken copy and enlarged again. Both modes continue the same way:
    its contrast at the true edge, whatever the contrast, so the border follows the real edge where
    the workpiece crosses a dark obstacle as well as the bright table. For DLOs a few pixels wide
    the blur also lowers the peak; the level is corrected for that with a model of a bar of width
-   w blurred by ``blur_px`` (the edge of a 1.5 px wire is at two thirds of its peak).
+   w blurred by ``blur_px`` (the edge of a 1.5 px wire is at two thirds of its peak). The width
+   sets the level and the level the width: three passes from the floor's width.
 4. The border of the result is followed again; a hole larger than a DLO's cross-section means the
-   workpiece crosses itself (refused), smaller ones (highlights) are filled.
+   workpiece crosses itself (refused), smaller ones (highlights) are filled. Where the local
+   level splits the piece (weak contrast where it crosses an obstacle's silhouette), the floor's
+   piece is the workpiece and the mask is its locally binarised pixels.
 
 The paper binarises while it follows the border, to save time on a 133 MHz Pentium; here the
 floor is one vectorised pass over the frame (about 10 us) and only the local binarisation is
