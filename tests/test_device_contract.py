@@ -25,6 +25,7 @@ from dlod.drivers.kuka_rsi import RsiConfig, RsiEndpoint
 from dlod.drivers.probe import watch
 from dlod.drivers.stats import DeviceStats, LatencyStats
 from dlod.errors import DeviceError, DeviceTimeoutError, LinkLostError
+from dlod.features.vision import VisionWorker
 
 COMMON_KEYS = {
     "device",
@@ -42,6 +43,7 @@ DRIVERS: dict[str, Callable[[], Device[Any]]] = {
     "robot": lambda: RsiEndpoint(RsiConfig(listen_host="127.0.0.1", listen_port=0)),
     "ft": lambda: FtDriver(FtConfig.model_validate({"bus": {"interface": "virtual"}})),
     "camera": lambda: Camera(CameraConfig(source="0")),
+    "vision": lambda: VisionWorker(CameraConfig(source="0")),
 }
 
 

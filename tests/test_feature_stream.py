@@ -34,6 +34,7 @@ from dlod.features.ft import UNUSABLE
 from dlod.features.names import VISION_NAMES
 from dlod.features.series import FeatureSample
 from dlod.features.stream import NO_VALUE, FeatureEvent
+from dlod.features.vision import VisionFeatures, VisionStatus
 
 T0 = 1000.0
 DT_S = 0.001  # F/T at 1 kHz
@@ -188,7 +189,7 @@ def test_ft_validity_propagates_to_the_series_and_the_newest_sample():
 
 @dataclass
 class Features:
-    """A stand-in for the vision engineer's VisionFeatures (fields as issue 5 lists them)."""
+    """A stand-in for VisionFeatures with the attributes the adapter reads."""
 
     valid: bool = True
     reason: str = ""
@@ -196,10 +197,29 @@ class Features:
     a: float | None = 0.25
     p: tuple[float, float] | None = (310.0, 122.5)
     g: float | None = -0.4
-    kappa_max: float | None = 0.02
-    kappa_sum: float | None = 0.3
+    curvature_max: float | None = 0.02
+    curvature_sum: float | None = 0.3
     u: float | None = 0.3
     n: float | None = 0.25
+
+
+def test_the_pipelines_vision_features_become_named_scalars():
+    features = VisionFeatures(
+        VisionStatus.OK,
+        base_points=np.array([[100.0, 50.0], [116.0, 50.0], [130.0, 58.0]]),
+        curvature=np.array([0.0, 0.01, 0.0]),
+        length_px=32.1,
+        angle_rad=0.26,
+        free_end_px=(130.0, 58.0),
+        tangent_rad=0.5,
+        curvature_max=0.01,
+        curvature_sum=0.01,
+    )
+    values = vision_values(features)
+    assert set(values) == set(VISION_NAMES)
+    assert (values["vision.p_u"], values["vision.p_v"]) == (130.0, 58.0)
+    assert values["vision.kappa_max"] == 0.01
+    assert values["vision.n"] == features.n
 
 
 def test_vision_features_become_named_scalars():

@@ -83,8 +83,8 @@ VISION_FIELDS: Mapping[str, tuple[str, int | None]] = MappingProxyType(
         "vision.p_u": ("p", 0),
         "vision.p_v": ("p", 1),
         "vision.g": ("g", None),
-        "vision.kappa_max": ("kappa_max", None),
-        "vision.kappa_sum": ("kappa_sum", None),
+        "vision.kappa_max": ("curvature_max", None),
+        "vision.kappa_sum": ("curvature_sum", None),
         "vision.u": ("u", None),
         "vision.n": ("n", None),
     }
