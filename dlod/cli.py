@@ -6,7 +6,7 @@ import argparse
 import importlib
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +51,8 @@ def _parser(*, with_probes: bool) -> argparse.ArgumentParser:
     _add_check(commands)
     _add_schema(commands)
     _add_replay(commands)
+    _add_run(commands)
+    _add_demo(commands)
     _add_probe(commands, with_probes)
     return parser
 
@@ -165,6 +167,106 @@ def _detect(args: argparse.Namespace) -> int:
 
         plot_run(run, args.plot, title=str(args.signal))
     return 0
+
+
+def _add_run(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    run = commands.add_parser(
+        "run",
+        help="run a task file on the cell (--config CELL.toml) or the simulated cell (--sim)",
+        description=(
+            "Check the task, open the cell, run its steps on the 100 Hz control loop and record "
+            "everything. Exit 0 if the task succeeded, 1 if a step, a limit or a device failed "
+            "(the robot stopped with a ramp), 2 if the task or cell file is invalid (nothing "
+            "moved), 130 if interrupted (Ctrl-C, SIGTERM: the robot stopped with a ramp)."
+        ),
+    )
+    run.add_argument("task", type=Path, metavar="TASK.json")
+    where = run.add_mutually_exclusive_group()
+    where.add_argument("--sim", action="store_true", help="the simulated cell, in process")
+    where.add_argument(
+        "--config", type=Path, metavar="CELL.toml", help="the cell's drivers and limits"
+    )
+    run.add_argument(
+        "--simulation", metavar="NAME", help="with --sim: the simulated cell (a scenario name)"
+    )
+    run.add_argument("--record", type=Path, metavar="RUN.mcap", help="record the run (MCAP)")
+    run.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from dlod.skills.session import RunOptions, run
+
+    options = RunOptions(
+        task=args.task,
+        config=args.config,
+        sim=args.sim,
+        simulation=args.simulation,
+        record=args.record,
+    )
+    return _run_reporting(lambda: asyncio.run(run(options)), "run")
+
+
+def _run_reporting(call: Callable[[], int], command: str) -> int:
+    """Run ``call``: located task errors as FILE:LINE:COLUMN lines (exit 2), a device that fails
+    as one line (exit 1)."""
+    from dlod.errors import DeviceError, TaskFileError
+
+    try:
+        return call()
+    except TaskFileError as error:
+        for line, column, message in error.errors:
+            sys.stderr.write(f"{error.path}:{line}:{column}: error: {message}\n")
+        sys.stderr.write(f"dlod {command}: the task was not run: nothing moved\n")
+        return EXIT_INPUT_ERROR
+    except DeviceError as error:
+        sys.stderr.write(f"dlod {command}: error: {error}\n")
+        return 1
+
+
+DEMO_TASK = Path("examples/tasks/hose_into_groove.json")
+
+
+def _add_demo(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    demo = commands.add_parser(
+        "demo",
+        help="the paper's groove task on the simulated cell: a recording and a plot",
+        description=(
+            "Run the paper's task of inserting a hose into a U-groove by contact-state "
+            "transitions (examples/tasks/hose_into_groove.json) on the simulated cell, in "
+            "simulated time; write the recording (MCAP) and a plot of |M|, the events and the "
+            "states into --out."
+        ),
+    )
+    demo.add_argument("--task", type=Path, default=DEMO_TASK, help=f"default {DEMO_TASK}")
+    demo.add_argument("--out", type=Path, default=Path("dlod-demo"), help="default dlod-demo/")
+    demo.set_defaults(handler=_demo)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from dlod.errors import ConfigError, OutputError
+    from dlod.skills.session import RunOptions, run
+
+    if not args.task.is_file():
+        raise ConfigError(
+            args.task, "no such task file: run dlod demo in the repository, or give --task"
+        )
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise OutputError(args.out, str(error)) from error
+    recording, plot = args.out / "demo.mcap", args.out / "demo.png"
+    options = RunOptions(task=args.task, sim=True, record=recording)
+    code = _run_reporting(lambda: asyncio.run(run(options)), "demo")
+    if recording.is_file():
+        from dlod.record.plot import plot_task_run
+
+        plot_task_run(recording, plot, title=f"dlod demo: {args.task.name}")
+        sys.stdout.write(f"plot: {plot}\n")
+    return code
 
 
 def _add_check(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

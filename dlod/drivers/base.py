@@ -205,6 +205,11 @@ class Device(abc.ABC, Generic[Value]):
             )
         return newest[0]
 
+    def age_s(self) -> float:
+        """How old the newest value is (infinite before the first); cheap, for every tick."""
+        newest = self._newest()
+        return age_s(None if newest is None else newest[1])
+
     @property
     @abc.abstractmethod
     def max_age_s(self) -> float:

@@ -54,6 +54,8 @@ this long for a vision group to close."""
 TruthLookup = Callable[[float], str]
 """``truth(t_s)``: the ground-truth contacts at a time, when simulated."""
 ProgressListener = Callable[["StepResult"], None]
+StepStarted = Callable[[int, AnyStep, FeatureStream], None]
+"""``started(index, step, stream)``: a step begins, its detectors attached (for the recording)."""
 
 
 @dataclass
@@ -105,7 +107,7 @@ class TaskReport:
 
     def table(self) -> str:
         """The final report, a line per step."""
-        lines = [s.line() for s in self.steps]
+        lines = ["report:", *(s.line() for s in self.steps)]
         if len(self.steps) < self.total_steps:
             lines.append(f"not run: steps {len(self.steps) + 1}..{self.total_steps}")
         lines.append("task " + ("succeeded" if self.ok else "FAILED"))
@@ -159,8 +161,10 @@ class TaskRunner:
         material: str,
         truth: TruthLookup | None = None,
         on_step: ProgressListener | None = None,
+        on_start: StepStarted | None = None,
     ) -> None:
         self.loop = loop
+        self.on_start = on_start
         self.material = material
         self.truth = truth
         self.on_step = on_step
@@ -194,6 +198,8 @@ class TaskRunner:
         end = step.expect if step.expect is not None else state
         transition = step_transition(state, end)
         skill = self._skill(label, step, transition)
+        if self.on_start is not None:
+            self.on_start(index, step, self.stream)
         outcome = await self.loop.run(skill)
         return self._result(index, label, step, transition, outcome)
 

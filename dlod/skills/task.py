@@ -397,6 +397,10 @@ class Cell(_Model):
     config: str | None = Field(None, min_length=1)
     """Path of the cell file (TOML), relative to the task file; ``dlod check --config``
     overrides it."""
+    simulation: str | None = Field(None, min_length=1, max_length=80, pattern=_NAME)
+    """The simulated cell that stands in for it with ``dlod run --sim`` (a scenario of
+    ``python -m fakes.scenarios list``: its DLO and obstacles; its scripted moves are not
+    played)."""
 
 
 _Width = Annotated[float, Field(gt=0, le=500)]
