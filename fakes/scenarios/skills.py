@@ -1,0 +1,112 @@
+"""Running a scenario's task (``fakes.scenarios.tasks``) on the simulated cell, and judging it.
+
+``python -m fakes.scenarios.skills [NAME ...] [--markdown]`` runs every scenario (or those
+named) as a task of guarded moves, in simulated time, and prints per step the expected state,
+the recognised one, the ground truth at the step's end and the overshoot; ``docs/skills.md``
+keeps its output. ``tests/test_skill_scenarios.py`` asserts on the scenarios that pass.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from dlod.control.clock import SimulatedClock
+from dlod.control.loop import ControlLoop
+from dlod.control.safety import ControlConfig, SafetyMonitor
+from dlod.features.stream import FeatureStream
+from dlod.skills.runner import TaskReport, TaskRunner
+from dlod.skills.task_file import parse_task
+from fakes.scenarios.catalog import scenarios
+from fakes.scenarios.scenario import Scenario
+from fakes.scenarios.tasks import scenario_task
+from fakes.sim import SimCell
+
+
+@dataclass
+class SkillRun:
+    """A scenario's task run: the task, its report, the cell (with its truth)."""
+
+    scenario: Scenario
+    task: dict[str, object]
+    report: TaskReport
+    cell: SimCell
+
+    @property
+    def expected(self) -> list[str]:
+        """The state each step should end in."""
+        steps = self.task["steps"]
+        assert isinstance(steps, list)  # noqa: S101 - built by scenario_task
+        return [str(step.get("expect", "N")) for step in steps]
+
+    @property
+    def followed(self) -> bool:
+        """Every step succeeded, and recognised what the truth says at its end."""
+        return self.report.ok and all(
+            r.recognised is not None and r.recognised == r.truth for r in self.report.steps
+        )
+
+
+async def run_skills(scenario: Scenario) -> SkillRun:
+    """Run the scenario's task on its simulated cell."""
+    task = scenario_task(scenario)
+    loaded = parse_task(json.dumps(task))
+    cell = SimCell(scenario)
+    stream = FeatureStream()
+    cell.connect(stream)
+    clock = SimulatedClock(0.01, start_s=cell.now_s(), on_advance=cell.advance_to)
+    loop = ControlLoop(clock, cell, stream, SafetyMonitor(ControlConfig()))
+    runner = TaskRunner(
+        loop,
+        material=scenario.material.name,
+        truth=lambda t: _state(cell, t),
+    )
+    report = await runner.run(loaded.model)
+    return SkillRun(scenario, task, report, cell)
+
+
+def _state(cell: SimCell, t_s: float) -> str:
+    state = cell.truth_at(t_s).state
+    return "double" if state is None else state.value
+
+
+def table(runs: Sequence[SkillRun], markdown: bool = False) -> str:
+    """One row per step of every run."""
+    head = "| scenario | step | expected | recognised | truth | overshoot mm | result |"
+    lines = [head, "|---|---|---|---|---|---|---|"] if markdown else []
+    for run in runs:
+        for k, expected in enumerate(run.expected):
+            result = run.report.steps[k] if k < len(run.report.steps) else None
+            cells = [
+                run.scenario.name,
+                str(k + 1),
+                expected,
+                (result.recognised or "-") if result else "not run",
+                (result.truth or "-") if result else "-",
+                f"{result.overshoot_mm:.2f}" if result and result.overshoot_mm is not None else "-",
+                ("ok" if result.ok else f"failed: {result.reason[:70]}") if result else "-",
+            ]
+            lines.append("| " + " | ".join(cells) + " |" if markdown else "  ".join(cells))
+    followed = sum(r.followed for r in runs)
+    lines.append(f"\nfollowed to the end, recognised = truth at every step: {followed}/{len(runs)}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m fakes.scenarios.skills")
+    parser.add_argument("names", nargs="*", help="scenarios (default: all)")
+    parser.add_argument("--markdown", action="store_true")
+    args = parser.parse_args(argv)
+    found = scenarios()
+    names = args.names or list(found)
+    runs = [asyncio.run(run_skills(found[name])) for name in names]
+    sys.stdout.write(table(runs, args.markdown) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,68 @@
+"""Skills on the simulated cell, in simulated time: each scenario's transitions as guarded moves
+(fakes.scenarios.tasks) that stop at them, recognised from the F/T sensor alone.
+
+The scenarios listed here are those a task of guarded moves follows to the end with the F/T
+table of ``dlod/contact/ft_table.py``: the recognised state of every step is the ground truth
+at its end. ``docs/skills.md`` has the table of all 23 and says why the others fail.
+
+The overshoot bound: a guarded move stops at ``t_detect``; the detectors put the change at
+``t_change``; from there the gripper goes on at its cruise speed v until the stop ramp begins,
+then brakes at the stop deceleration a. So overshoot <= v (t_detect - t_change) + v² / 2a, and
+t_detect - t_change is at most the F/T recogniser's wait: its detectors' latency (k + ε + 1
+ticks) plus the grouping window, 0.56 s with the derived settings, plus two ticks (the group
+is judged at the first tick after it closes, and the travel at the change is the travel at the
+last tick before it).
+"""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from dlod.control.safety import ControlConfig
+from dlod.skills.recognition import FT_DETECTION, RecognitionConfig
+from fakes.scenarios.catalog import scenarios
+from fakes.scenarios.skills import run_skills
+
+FOLLOWED = (
+    "end-onto-face",
+    "end-off-face",
+    "body-onto-ridge",
+    "body-off-ridge",
+    "arch-onto-ceiling",
+    "arch-off-ceiling",
+    "arch-onto-ceiling-edge",
+)
+TICK_S = 0.01
+
+
+@pytest.mark.parametrize("name", FOLLOWED)
+def test_a_task_of_guarded_moves_recognises_every_transition_of_the_scenario(name):
+    scenario = scenarios()[name]
+    run = asyncio.run(run_skills(scenario))
+    report = run.report
+    assert report.ok, report.table()
+    assert [r.recognised for r in report.steps] == run.expected
+    assert [r.truth for r in report.steps] == run.expected
+    steps = run.task["steps"]
+    assert isinstance(steps, list)
+    stop_decel = ControlConfig().stop_decel_mm_s2
+    wait_s = FT_DETECTION[scenario.material.name].latency_s + RecognitionConfig().group_window_s
+    for result, step in zip(report.steps, steps, strict=True):
+        if step["skill"] == "retreat":
+            continue  # a retreat goes its whole way
+        assert result.travel_mm is not None
+        assert result.travel_mm < step["max_travel_mm"]  # it stopped at the transition
+        speed = step["speed_mm_s"]
+        assert result.overshoot_mm is not None
+        bound = speed * (wait_s + 2 * TICK_S) + speed**2 / (2 * stop_decel)
+        assert 0 < result.overshoot_mm <= bound, (result.overshoot_mm, bound)
+
+
+def test_the_evidence_of_a_step_holds_the_events_and_the_features_at_the_transition():
+    run = asyncio.run(run_skills(scenarios()["arch-onto-ceiling"]))
+    (result,) = run.report.steps
+    assert result.events  # e.g. "ft.M_abs L(0, 0, 1, 1) at 2.24 s"
+    assert all(e.startswith("ft.") for e in result.events)
+    assert result.truth_at_change in ("N", "E/F")  # the detectors' change, near the touch
