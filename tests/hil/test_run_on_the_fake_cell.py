@@ -1,0 +1,131 @@
+"""Hardware in the loop: ``dlod run --config`` against ``python -m fakes.cell`` in real time,
+over the real protocols (RSI over UDP, NETCANOEM behind a socketcand hub), both in their own
+processes. The fake cell's ground truth (``--truth``) confirms what the run recognised."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from dlod.record.reader import read_recording
+from dlod.record.schema import LOG, STATE
+
+ROOT = Path(__file__).parents[2]
+EXAMPLE_TASK = ROOT / "examples" / "tasks" / "establish_contact.json"
+CELL_FILE = ROOT / "examples" / "cell-fake.toml"
+RUN_TIMEOUT_S = 120.0
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def cell_file(tmp_path: Path, rsi_port: int, can_port: int) -> Path:
+    """examples/cell-fake.toml with this test's ports."""
+    text = CELL_FILE.read_text()
+    text = text.replace("listen_port = 49152", f"listen_port = {rsi_port}")
+    text = text.replace("port = 29536", f"port = {can_port}")
+    path = tmp_path / "cell.toml"
+    path.write_text(text)
+    return path
+
+
+def fake_cell(
+    scenario: str, rsi_port: int, can_port: int, truth: Path, faults: str = ""
+) -> Iterator[subprocess.Popen[str]]:
+    command = [
+        sys.executable, "-m", "fakes.cell", "--scenario", scenario,
+        "--rsi", f"127.0.0.1:{rsi_port}", "--can", f"socketcand:127.0.0.1:{can_port}",
+        "--camera-port", "-1", "--truth", str(truth),
+    ]  # fmt: skip
+    if faults:
+        command += ["--faults", faults]
+    cell = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT
+    )
+    try:
+        assert cell.stdout is not None
+        line = cell.stdout.readline()  # "rsi: robot sends to ...": the cell is up
+        assert line.startswith("rsi:"), line
+        yield cell
+    finally:
+        cell.terminate()
+        cell.wait(10)
+        if cell.stdout is not None:
+            cell.stdout.close()
+
+
+def dlod_run(task: Path, config: Path, record: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [
+            sys.executable,
+            *("-m", "dlod", "run", str(task)),
+            *("--config", str(config), "--record", str(record)),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+        cwd=ROOT,
+        env=os.environ | {"PYTHONUNBUFFERED": "1"},
+    )
+
+
+def truth_states(path: Path) -> list[str]:
+    return [json.loads(line)["state"] for line in path.read_text().splitlines()]
+
+
+@pytest.fixture
+def ports() -> tuple[int, int]:
+    return free_port(socket.SOCK_DGRAM), free_port()
+
+
+def test_the_example_task_succeeds_on_the_fake_cell_and_the_truth_confirms_it(tmp_path, ports):
+    rsi, can = ports
+    truth, record = tmp_path / "truth.jsonl", tmp_path / "run.mcap"
+    for _ in fake_cell("arch-onto-ceiling", rsi, can, truth):
+        done = dlod_run(EXAMPLE_TASK, cell_file(tmp_path, rsi, can), record)
+        time.sleep(0.5)  # the cell writes its last truth line
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "task succeeded" in done.stdout
+    assert re.search(r"ok +1 establish_contact .*N -> E/F: E/F", done.stdout)
+    assert truth_states(truth)[-1] == "E/F"  # the simulated hose does touch the face
+    recording = read_recording(record)
+    assert recording.complete
+    (ended,) = recording.of(STATE)
+    assert ended.data["contact_state"] == "E/F"
+    assert ended.data["motion"] == "stopped"
+
+
+def test_a_sensor_that_goes_silent_during_a_move_stops_it_with_a_complete_recording(
+    tmp_path, ports
+):
+    rsi, can = ports
+    task = json.loads(EXAMPLE_TASK.read_text())
+    step = task["steps"][0]
+    step.update(direction=[0, 0, -1], max_travel_mm=25, timeout_s=60)  # away from the face
+    task["cell"]["config"] = None
+    task_path = tmp_path / "down.json"
+    task_path.write_text(json.dumps(task))
+    truth, record = tmp_path / "truth.jsonl", tmp_path / "run.mcap"
+    for _ in fake_cell("arch-onto-ceiling", rsi, can, truth, faults="ft.silent@9"):
+        done = dlod_run(task_path, cell_file(tmp_path, rsi, can), record)
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "FAIL 1 establish_contact" in done.stdout
+    assert "safety stop: ft_max_age_s" in done.stdout
+    assert "task FAILED" in done.stdout
+    recording = read_recording(record)
+    assert recording.complete  # closed cleanly after the stop
+    logs = [m.data["message"] for m in recording.of(LOG)]
+    assert any("ft_max_age_s" in text for text in logs)
+    assert recording.of(STATE)[-1].data["motion"] == "fault"
