@@ -4,6 +4,7 @@ processes. The fake cell's ground truth (``--truth``) confirms what the run reco
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import re
@@ -17,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from dlod.record.reader import read_recording
-from dlod.record.schema import LOG, STATE
+from dlod.record.schema import LOG, POSE, STATE
 
 ROOT = Path(__file__).parents[2]
 EXAMPLE_TASK = ROOT / "examples" / "tasks" / "establish_contact.json"
@@ -129,3 +130,42 @@ def test_a_sensor_that_goes_silent_during_a_move_stops_it_with_a_complete_record
     logs = [m.data["message"] for m in recording.of(LOG)]
     assert any("ft_max_age_s" in text for text in logs)
     assert recording.of(STATE)[-1].data["motion"] == "fault"
+
+
+def test_sigterm_stops_the_robot_with_a_ramp_and_closes_the_recording(tmp_path, ports):
+    rsi, can = ports
+    task = json.loads(EXAMPLE_TASK.read_text())
+    task["steps"][0].update(direction=[0, 0, -1], max_travel_mm=25, timeout_s=60)
+    task["cell"]["config"] = None
+    task_path = tmp_path / "down.json"
+    task_path.write_text(json.dumps(task))
+    truth, record = tmp_path / "truth.jsonl", tmp_path / "run.mcap"
+    command = [sys.executable, "-m", "dlod", "run", str(task_path)]
+    command += ["--config", str(cell_file(tmp_path, rsi, can)), "--record", str(record)]
+    for _ in fake_cell("arch-onto-ceiling", rsi, can, truth):
+        run = subprocess.Popen(
+            command,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+            env=os.environ | {"PYTHONUNBUFFERED": "1"},
+        )
+        assert run.stdout is not None
+        assert "1 steps on" in run.stdout.readline()  # the devices are opening
+        time.sleep(4.0)  # opened, tared, moving
+        run.terminate()
+        out, err = run.communicate(timeout=30)
+    assert run.returncode == 130, out + err
+    assert "interrupted: the robot was stopped with a ramp" in out
+    recording = read_recording(record)
+    assert recording.complete
+    assert any("interrupted" in m.data["message"] for m in recording.of(LOG))
+    z = [m.data["commanded"]["z_mm"] for m in recording.of(POSE)]
+    speeds = [abs(b - a) / 0.01 for a, b in itertools.pairwise(z)]  # mm/s per tick
+    moving = [k for k, v in enumerate(speeds) if v > 0.5]
+    cruise, last = moving[len(moving) // 2], moving[-1]
+    assert speeds[cruise] == pytest.approx(1.0, abs=0.3)  # 1 mm/s down
+    assert all(v < 1.3 for v in speeds[cruise:])  # no jump on the way to standstill
+    assert speeds[-1] < speeds[cruise]  # the ramp (500 mm/s² from 1 mm/s: within a tick)
+    assert last > cruise

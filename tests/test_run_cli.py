@@ -1,0 +1,80 @@
+"""``dlod run`` and ``dlod demo`` on the simulated cell: a task runs and is recorded; a bad task
+file is a located error and moves nothing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from dlod.cli import main
+from dlod.record.reader import read_recording
+from dlod.record.schema import EVENTS, STATE, TRUTH, feature_topic
+
+ROOT = Path(__file__).parents[1]
+RETREAT = ROOT / "examples" / "tasks" / "retreat.json"
+
+
+def test_a_task_runs_on_the_simulated_cell_and_everything_is_recorded(tmp_path, capsys):
+    record = tmp_path / "run.mcap"
+    assert main(["run", str(RETREAT), "--sim", "--record", str(record)]) == 0
+    out = capsys.readouterr().out
+    assert "2 steps on arch-off-ceiling" in out
+    assert "task succeeded" in out
+    assert "control loop: " in out
+    recording = read_recording(record)
+    assert recording.complete
+    states = [m.data["contact_state"] for m in recording.of(STATE)]
+    assert states == ["E/F", "N"]  # each step's end, recognised
+    truth = [m.data["state"] for m in recording.of(TRUTH)]
+    assert truth[0] == "N"
+    assert "E/F" in truth
+    assert truth[-1] == "N"
+    assert len(recording.of(feature_topic("ft.M_abs"))) > 500  # every tick's sample
+    assert recording.of(EVENTS)
+    assert "dlod.detectors" in recording.metadata
+
+
+def _task_with(tmp_path: Path, text: str) -> Path:
+    """The task beside a copy of the cell file it names (``../cell.toml``)."""
+    (tmp_path / "cell.toml").write_text((ROOT / "examples" / "cell.toml").read_text())
+    (tmp_path / "tasks").mkdir(exist_ok=True)
+    path = tmp_path / "tasks" / "task.json"
+    path.write_text(text)
+    return path
+
+
+SPEED_LINE = 1 + RETREAT.read_text().splitlines().index('      "speed_mm_s": 1,')
+
+
+@pytest.mark.parametrize(
+    ("edit", "located"),
+    [
+        (lambda t: t.replace('"speed_mm_s": 1,', '"speed_mm_s": 1,,', 1), f":{SPEED_LINE}:"),
+        (lambda t: t.replace('"speed_mm_s": 1,', '"speed_mm_s": -1,', 1), "speed_mm_s"),
+        (lambda t: t.replace('"expect": "E/ceiling.F1"', '"expect": "E/ceiling.F9"', 1), "F9"),
+        (lambda t: t.replace('"skill": "retreat"', '"skill": "teleport"', 1), "teleport"),
+    ],
+)
+def test_a_bad_task_file_is_a_located_error_and_nothing_is_opened(tmp_path, capsys, edit, located):
+    path = _task_with(tmp_path, edit(RETREAT.read_text()))
+    record = tmp_path / "run.mcap"
+    assert main(["run", str(path), "--sim", "--record", str(record)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}:" in err
+    assert located in err
+    assert "the task was not run: nothing moved" in err
+    assert not record.exists()  # nothing opened, not even the recording
+
+
+def test_run_needs_a_cell(tmp_path, capsys):
+    task = json.loads(RETREAT.read_text())
+    del task["cell"]["config"]
+    path = _task_with(tmp_path, json.dumps(task))
+    assert main(["run", str(path)]) == 2
+    assert "give --config CELL.toml (or --sim)" in capsys.readouterr().err
+    task["cell"]["simulation"] = "no-such-cell"
+    path.write_text(json.dumps(task))
+    assert main(["run", str(path), "--sim"]) == 2
+    assert "no simulated cell 'no-such-cell'" in capsys.readouterr().err
