@@ -6,7 +6,9 @@
 The scenario gives the cell (material, obstacles, the DLO at rest); its scripted moves are not
 played: the flange follows the fake robot, and the robot follows the RSI corrections of whoever
 answers at ``--rsi`` (the dlod daemon). The robot's base frame is the world frame in mm; its
-TCP is the flange (the sensor's face), starting where the scenario starts.
+TCP is the flange (the sensor's face), starting where the scenario starts. When the scenario's
+plant has a yaw joint, RSI's A (the turn about the base Z axis) turns the tool: the cell opens
+the A correction to +-``YAW_CORRECTION_DEG`` and the plant's yaw follows the robot's A.
 
 - ``--realtime`` (default): the physics runs in its own thread paced to the wall clock, the
   robot on absolute 12 ms deadlines; F/T sensor and camera on the monotonic clock.
@@ -27,6 +29,7 @@ import argparse
 import contextlib
 import json
 import logging
+import math
 import signal
 import sys
 import threading
@@ -48,6 +51,7 @@ from fakes.ft_sensor.socketcand import SocketcandHub
 from fakes.ft_sensor.virtual import VirtualBusSensor
 from fakes.plant.truth import GroundTruth
 from fakes.robot import FakeRobot, RobotConfig, SimulatedClock, TimeMode
+from fakes.robot.config import Pose6
 from fakes.scenarios.catalog import scenarios
 from fakes.scenarios.frames import cell_camera
 from fakes.scenarios.scenario import Scenario, start
@@ -58,6 +62,10 @@ logger = logging.getLogger("fakes.cell")
 PAPER_RESOLUTION = FtSensorConfig(torque_scale=0.01)
 """An F/T board with torque noise of about 2e-5 N·m, the paper's sensor (sigma 4e-5 N·m)
 rather than the Mini45's 3e-3; it saturates near 0.2 N·m, ten times the hose's moments."""
+
+YAW_CORRECTION_DEG = 45.0
+"""POSCORR of A with a yaw plant, from each run's start (the monitor 5 degrees more): room for
+the groove task's turns; B and C stay fixed, the plant cannot tilt."""
 
 RESTART_S = 1.0  # wall time between an RSI run's end and the next RSI_ON
 WAIT_POLL_S = 0.001
@@ -125,6 +133,9 @@ class Cell:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._target = self.plant.flange_target_w_m()
+        self._yaw_rad = self.plant.yaw_target_rad()
+        self._yaw_joint = self.plant.config.yaw_joint
+        self._start_a_deg = config.robot.start_pose[3]  # the robot's A at plant yaw 0
         self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
         self._schedule = FaultSchedule(config.faults.ft)
         self.truth: list[tuple[float, GroundTruth]] = []
@@ -222,7 +233,7 @@ class Cell:
 
     def _step(self) -> None:
         with self._lock:
-            self.plant.command_flange(self._target)
+            self.plant.command_flange(self._target, self._yaw_rad if self._yaw_joint else None)
             self.plant.step()
             self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
             truth = self.plant.ground_truth()
@@ -289,21 +300,25 @@ class Cell:
     def _new_robot(self, first: bool) -> FakeRobot:
         base = self.config.robot
         x, y, z = (1000.0 * self._target).tolist()
+        a = self._start_a_deg + math.degrees(self._yaw_rad)
         config = replace(
             base,
             address=self.config.rsi_address,
-            start_pose=(x, y, z, *base.start_pose[3:]),
+            start_pose=(x, y, z, a, *base.start_pose[4:]),
             time_mode=TimeMode.PACED if self.config.realtime else TimeMode.LOCKSTEP,
             faults=self.config.faults.robot if first else (),
         )
+        if self._yaw_joint and base.correction_lower[3] == base.correction_upper[3] == 0.0:
+            config = _open_a(config)
         clock = None if self.config.realtime else SimulatedClock(self.now_s())
         return FakeRobot(config, on_tcp=self._on_tcp, clock=clock)
 
-    def _on_tcp(self, time_s: float, tcp_base_mm: NDArray[np.float64]) -> None:
-        target = np.asarray(tcp_base_mm, dtype=float) / 1000.0
-        if not np.all(np.isfinite(target)):
+    def _on_tcp(self, time_s: float, tcp_pose_base: NDArray[np.float64]) -> None:
+        pose = np.asarray(tcp_pose_base, dtype=float)
+        if not np.all(np.isfinite(pose)):
             return
-        self._target = target
+        self._target = pose[:3] / 1000.0
+        self._yaw_rad = math.radians(pose[3] - self._start_a_deg)
         if not self.config.realtime:
             self._advance_to(time_s)
 
@@ -320,6 +335,28 @@ class Cell:
                 "fake cell: %s failed; the cell stops", threading.current_thread().name
             )
             self._stop.set()
+
+
+def _open_a(config: RobotConfig) -> RobotConfig:
+    """The robot config with RSI's A correction open for a yaw plant."""
+    lower, upper, monitor = (
+        list(config.correction_lower),
+        list(config.correction_upper),
+        list(config.monitor_max),
+    )
+    lower[3], upper[3] = -YAW_CORRECTION_DEG, YAW_CORRECTION_DEG
+    monitor[3] = max(monitor[3], YAW_CORRECTION_DEG + 5.0)
+    return replace(
+        config,
+        correction_lower=_pose6(lower),
+        correction_upper=_pose6(upper),
+        monitor_max=_pose6(monitor),
+    )
+
+
+def _pose6(values: list[float]) -> Pose6:
+    x, y, z, a, b, c = values
+    return (x, y, z, a, b, c)
 
 
 class _ScenarioClock:

@@ -381,7 +381,7 @@ def test_relative_corrections_move_the_tcp_through_the_servo_lag(driver):
 def test_absolute_corrections_converge_to_the_commanded_pose(driver):
     samples = []
     config = lockstep(driver, mode=CorrectionMode.ABSOLUTE)
-    with FakeRobot(config, on_tcp=lambda t, p: samples.append(p)):
+    with FakeRobot(config, on_tcp=lambda t, p: samples.append(p[:3])):
         robs = driver.exchange(40, x=4.0, y=-3.0)
     assert robs[-1].commanded == pytest.approx(START + np.array([4.0, -3.0, 0.0]))
     assert samples[1] == pytest.approx(START)
@@ -424,6 +424,25 @@ def test_orientation_stays_fixed_by_zero_rotation_limits(driver):
     with FakeRobot(lockstep(driver, mode=CorrectionMode.ABSOLUTE)) as robot:
         driver.exchange(3, a=2.0)
         assert robot.status().commanded_pose[3] == 180.0
+
+
+def test_a_corrections_turn_the_tcp_about_z_when_the_limits_allow(driver):
+    samples = []
+    config = lockstep(
+        driver,
+        correction_lower=(-200.0, -200.0, -200.0, -10.0, 0.0, 0.0),
+        correction_upper=(200.0, 200.0, 200.0, 10.0, 0.0, 0.0),
+    )
+    with FakeRobot(config, on_tcp=lambda t, p: samples.append(p)) as robot:
+        driver.exchange(30, a=0.1)  # 8.3 deg/s
+        driver.exchange(20)
+        status = robot.status()
+    a = np.array([p[3] for p in samples])
+    assert status.commanded_pose[3] == pytest.approx(183.0)
+    assert a[0] == 180.0
+    assert np.all(np.diff(a) >= -1e-12)
+    assert a[-1] == pytest.approx(183.0, abs=0.01)  # the callback gets the whole pose
+    assert all(p[4:] == pytest.approx([0.0, 180.0]) for p in samples)
 
 
 @pytest.mark.parametrize(("cycle_s", "step_mm"), [(0.012, 6.5), (0.004, 2.5)])

@@ -1,9 +1,11 @@
-"""The MuJoCo model of the cell: a flange moved by three position servos, a tool holding a DLO.
+"""The MuJoCo model of the cell: a flange moved by position servos, a tool holding a DLO.
 
 Bodies: ``flange`` (three slide joints along the world axes, position actuators: the robot's
-linear motion) with the jointless child ``tool``; the DLO is a 1-D flexcomp inside the tool with
-its first edge clamped (``<pin id="0 1"/>``). The wrist sensor is a force and a torque sensor at
-the site ``ft`` where tool and flange meet. Obstacles are static geoms of the world body.
+linear motion; with ``PlantConfig.yaw_joint`` also a hinge about the world vertical through the
+flange, the robot's A) with the jointless child ``tool``; the DLO is a 1-D flexcomp inside the
+tool with its first edge clamped (``<pin id="0 1"/>``). The wrist sensor is a force and a torque
+sensor at the site ``ft`` where tool and flange meet. Obstacles are static geoms of the world
+body.
 """
 
 from __future__ import annotations
@@ -32,6 +34,16 @@ class PlantConfig:
     friction: float = 0.2  # the paper asks for low friction
     servo_stiffness_n_m: float = 20000.0
     servo_damping_ns_m: float = 400.0
+    yaw_joint: bool = False
+    """A hinge about the world vertical through the flange (the sensor's axis), position-servoed
+    like the slides: the tool turns in plan (RSI's A). Off, the model is the translating one,
+    its MJCF (so its cached rest) exactly as before."""
+    yaw_stiffness_nm_rad: float = 20.0
+    yaw_damping_nms_rad: float = 0.4
+    """The yaw servo: the slides' bandwidth (about 15 Hz) and damping ratio (0.9) for the
+    2.3e-3 kg m² that turns about the vertical (flange 2e-3, tool and hose the rest). A robot
+    wrist is stiffer, but the hose's moments about the vertical are below 1 mN·m: they turn
+    this one by less than 0.05 mrad."""
     solver_iterations: int = 20
     """MuJoCo's ``iterations``: Newton needs at most 2 here, and the flex's M+K solve reaches its
     round-off floor (a relative residual of 1-2e-8, just above the 1e-8 tolerance) within 20;
@@ -52,7 +64,7 @@ def build_mjcf(config: PlantConfig) -> str:
     <body name="flange" pos="{x} {y} {z}">
       <joint name="x" type="slide" axis="1 0 0"/>
       <joint name="y" type="slide" axis="0 1 0"/>
-      <joint name="z" type="slide" axis="0 0 1"/>
+      <joint name="z" type="slide" axis="0 0 1"/>{_yaw_joint(config)}
       <inertial pos="0 0 0.02" mass="2.0" diaginertia="2e-3 2e-3 2e-3"/>
       <body name="tool" pos="0 0 0">
         <site name="ft" pos="0 0 0" size="0.005"/>
@@ -120,12 +132,25 @@ def _flexcomp(config: PlantConfig) -> str:
         </flexcomp>"""
 
 
+def _yaw_joint(config: PlantConfig) -> str:
+    """After the slides, so it turns the flange about the vertical through its own origin."""
+    if not config.yaw_joint:
+        return ""
+    return '\n      <joint name="yaw" type="hinge" axis="0 0 1"/>'
+
+
 def _servos(config: PlantConfig) -> str:
-    return "\n    ".join(
+    servos = [
         f'<position name="servo_{axis}" joint="{axis}" kp="{config.servo_stiffness_n_m}" '
         f'kv="{config.servo_damping_ns_m}" ctrlrange="-5 5"/>'
         for axis in "xyz"
-    )
+    ]
+    if config.yaw_joint:  # the target in radians (actuator ranges are not converted)
+        servos.append(
+            f'<position name="servo_yaw" joint="yaw" kp="{config.yaw_stiffness_nm_rad}" '
+            f'kv="{config.yaw_damping_nms_rad}" ctrlrange="-3.2 3.2"/>'
+        )
+    return "\n    ".join(servos)
 
 
 def _parts(config: PlantConfig) -> list[Part]:

@@ -18,9 +18,10 @@ END_CAP_FACTOR = 1.5
 class Plant:
     """One cell in MuJoCo, deterministic: the same commands give the same run.
 
-    The wrist wrench is the load the tool puts on the sensor, in the sensor frame S (axes of the
-    world frame, origin at the flange face; translation only, so S never turns): at rest it is
-    the tool's and the DLO's weight pulling down, F_z = -(m_tool + m_dlo) g.
+    The wrist wrench is the load the tool puts on the sensor, in the sensor frame S (origin at
+    the flange face, axes those of the world frame turned with the tool about the vertical by
+    the yaw; without a yaw joint S never turns): at rest it is the tool's and the DLO's weight
+    pulling down, F_z = -(m_tool + m_dlo) g.
     """
 
     def __init__(self, config: PlantConfig | None = None) -> None:
@@ -33,6 +34,7 @@ class Plant:
         self._torque = self.model.sensor("torque").adr[0]
         self._flange = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "flange")
         self._site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "ft")
+        self._yaw = self.model.joint("yaw").qposadr[0] if self.config.yaw_joint else None
         self._contact_force = np.zeros(6)
         self._parts = self._geom_parts()
         material = self.config.material
@@ -50,9 +52,18 @@ class Plant:
         warnings = (mujoco.mjtWarning.mjWARN_INERTIA, mujoco.mjtWarning.mjWARN_BADQACC)
         return sum(int(self.data.warning[w].number) for w in warnings)
 
-    def command_flange(self, target_w_m: Points) -> None:
-        """Set the servo targets: the flange goes there with the servos' lag."""
+    def command_flange(self, target_w_m: Points, yaw_rad: float | None = None) -> None:
+        """Set the servo targets: the flange goes there with the servos' lag; ``yaw_rad``, if
+        given, turns the tool to that angle about the vertical (counter-clockwise seen from
+        above, 0 at the start).
+
+        :raises ValueError: for a yaw when the plant has no yaw joint.
+        """
         self.data.ctrl[:3] = np.asarray(target_w_m, dtype=float) - self._start
+        if yaw_rad is not None:
+            if self._yaw is None:
+                raise ValueError("this plant has no yaw joint (PlantConfig.yaw_joint)")
+            self.data.ctrl[3] = yaw_rad
 
     def step(self, steps: int = 1) -> None:
         """Advance the physics by ``steps`` time steps."""
@@ -82,7 +93,9 @@ class Plant:
         and a flex contact has none on the flex side), so the loads of the obstacles on the
         DLO are added here: every contact force acting on the DLO, and its moment about the
         sensor. (Weight and inertia of the DLO are in the sensors already: its vertices are
-        bodies inside the tool.)
+        bodies inside the tool.) MuJoCo's sensors report in the site's frame, which turns with
+        the tool; the contact forces, found in the world frame, are turned into it (at yaw 0
+        the site's frame is the world's exactly, and so is the sum).
         """
         wrench: Points = -np.concatenate(
             [
@@ -91,10 +104,12 @@ class Plant:
             ]
         )
         origin = self.data.site_xpos[self._site]
+        to_site = self.data.site_xmat[self._site].reshape(3, 3).T  # world -> S
         for j in range(self.data.ncon):
             on_dlo = self._force_on_dlo(j)
             if on_dlo is not None:
-                (fx, fy, fz), (rx, ry, rz) = on_dlo, self.data.contact[j].pos - origin
+                (fx, fy, fz) = to_site @ on_dlo
+                (rx, ry, rz) = to_site @ (self.data.contact[j].pos - origin)
                 wrench += (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
         return wrench
 
@@ -116,6 +131,15 @@ class Plant:
         """Where the flange (and the sensor) is."""
         position: Points = self.data.xpos[self._flange].copy()
         return position
+
+    def yaw_target_rad(self) -> float:
+        """The angle the yaw servo is told to hold (0 without a yaw joint)."""
+        return float(self.data.ctrl[3]) if self._yaw is not None else 0.0
+
+    def yaw_rad(self) -> float:
+        """The tool's turn about the vertical, counter-clockwise seen from above (0 without a
+        yaw joint)."""
+        return float(self.data.qpos[self._yaw]) if self._yaw is not None else 0.0
 
     def dlo_points_w_m(self) -> Points:
         """The DLO's centre line, from the clamp to the free end."""

@@ -38,9 +38,9 @@ from fakes.robot.faults import SendPlan
 logger = logging.getLogger("fakes.robot")
 
 TcpCallback = Callable[[float, NDArray[np.float64]], None]
-"""``on_tcp(time_s, tcp_base_mm)``: once a cycle, right after its datagram left, the cycle's
-start on the robot's clock and the actual TCP position (3,) in the base frame that the datagram
-reports (orientation stays fixed)."""
+"""``on_tcp(time_s, tcp_pose_base)``: once a cycle, right after its datagram left, the cycle's
+start on the robot's clock and the actual TCP pose (6,) in the base frame that the datagram
+reports: X, Y, Z in mm, A, B, C in degrees (RIst; A turns about the base Z axis)."""
 
 RECEIVE_BYTES = 65535
 """Whole datagrams are read, so an over-long answer is seen as such (and refused)."""
@@ -423,7 +423,7 @@ class FakeRobot:
 
     def _tcp(self, t_s: float, pose: NDArray[np.float64]) -> None:
         if self._on_tcp is not None:
-            self._on_tcp(t_s, pose[:3].copy())
+            self._on_tcp(t_s, pose.copy())
 
     @staticmethod
     def _closed_socket(sock: socket.socket) -> bool:

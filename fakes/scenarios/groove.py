@@ -104,7 +104,7 @@ def groove_geometry(layout: GrooveLayout | None = None) -> GrooveGeometry:
     """The groove placed under the hose at rest: turned, crossed at ``crossing_x_m``, its
     near wall ``gap_m`` under the hose."""
     lay = layout or GrooveLayout()
-    at = rest(HOSE, lay.pitch_deg)
+    at = rest(HOSE, lay.pitch_deg, yaw_joint=True)
     turn = math.radians(-lay.yaw_deg)  # > 0: the hose passes from the near wall to the channel
     if turn <= 0:
         raise ValueError("the groove must be turned clockwise (yaw_deg < 0) against the hose")

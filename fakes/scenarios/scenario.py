@@ -18,7 +18,7 @@ import numpy as np
 from dlod.contact import parse_contact_expression
 from fakes.plant.materials import Material
 from fakes.plant.model import PlantConfig, build_mjcf
-from fakes.plant.motion import Move, targets
+from fakes.plant.motion import Move, poses
 from fakes.plant.obstacles import Obstacle
 from fakes.plant.plant import Plant
 from fakes.plant.truth import GroundTruth
@@ -47,6 +47,11 @@ class Scenario:
     expected: tuple[str, ...]  # settled states ("N", "V/F"); for the task contact expressions
     pitch_deg: float = 0.0
     note: str = ""  # how the experiment works, for fakes/README.md
+    yaw_joint: bool = False  # the tool can turn about the vertical (moves with ``yaw_deg``)
+
+    def __post_init__(self) -> None:
+        if not self.yaw_joint and any(move.yaw_deg for move in self.moves):
+            raise ValueError(f"scenario {self.name}: a move turns the tool, but no yaw_joint")
 
     def config(self) -> PlantConfig:
         """The plant of this scenario."""
@@ -54,6 +59,7 @@ class Scenario:
             material=self.material,
             obstacles=self.obstacles,
             pitch_deg=self.pitch_deg,
+            yaw_joint=self.yaw_joint,
         )
 
     @property
@@ -149,14 +155,15 @@ class Rest:
 
 
 @cache
-def rest(material: Material, pitch_deg: float = 0.0) -> Rest:
+def rest(material: Material, pitch_deg: float = 0.0, yaw_joint: bool = False) -> Rest:
     """The DLO come to rest without obstacles: every scenario starts from it.
 
     Settling takes seconds of computing (the hose creeps for ten seconds of simulated time),
     so the result is kept in ``$DLOD_CACHE`` (default ``~/.cache/dlod``) under a hash of the
-    MuJoCo model and version: the physics is deterministic, the file only saves the time.
+    MuJoCo model and version: the physics is deterministic, the file only saves the time. A
+    plant with a yaw joint has a state of its own (one more joint), so a rest of its own.
     """
-    config = PlantConfig(material=material, pitch_deg=pitch_deg)
+    config = PlantConfig(material=material, pitch_deg=pitch_deg, yaw_joint=yaw_joint)
     path = _cache_dir() / f"rest-{_model_key(config)}.npz"
     try:
         with np.load(path) as saved:
@@ -204,7 +211,7 @@ def _save(path: Path, arrays: dict[str, Points]) -> None:
 def start(scenario: Scenario) -> Plant:
     """The scenario's plant with the DLO at rest (obstacles are placed clear of it)."""
     plant = Plant(scenario.config())
-    plant.restore(rest(scenario.material, scenario.pitch_deg).state)
+    plant.restore(rest(scenario.material, scenario.pitch_deg, scenario.yaw_joint).state)
     if plant.raw_contacts():
         raise ValueError(f"scenario {scenario.name}: an obstacle touches the DLO at rest")
     return plant
@@ -226,10 +233,11 @@ def run(
     result = ScenarioRun(scenario, wrench)
     start_wall, start_sim = time.monotonic(), plant.time_s
     last: GroundTruth | None = None
-    for k, target in enumerate(targets(plant.flange_target_w_m(), moves, period)):
+    yaw = plant.yaw_target_rad()
+    for k, (target, yaw_rad) in enumerate(poses(plant.flange_target_w_m(), moves, period, yaw)):
         if k >= total:
             break
-        plant.command_flange(target)
+        plant.command_flange(target, yaw_rad if scenario.yaw_joint else None)
         plant.step()
         wrench[k, 0] = plant.time_s - start_sim
         wrench[k, 1:] = plant.wrench_sensor()
