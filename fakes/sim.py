@@ -10,7 +10,8 @@
 
 :meth:`SimCell.advance_to` runs the plant to a time in its 1 ms steps and, on their own
 schedules, what the real devices would deliver: a robot cycle every ``robot_cycle_s`` (the
-sampler, as the RSI endpoint would call it, gives the flange's next target), an F/T sample every
+sampler, as the RSI endpoint would call it, gives the flange's next target, and its A the
+tool's turn when the plant has a yaw joint), an F/T sample every
 ``ft_period_s`` (the fake board's gauges with its noise, drift and quantisation, converted back
 with its calibration and tared as the driver tares at start: the driver's ``tared`` wrench),
 and, when a vision pipeline is given, a camera frame every ``camera_period_s`` rendered from the
@@ -78,6 +79,8 @@ class SimCell:
         self.sampler = MotionSampler(robot_cycle_s)
         self._start_w_m = self.plant.flange_target_w_m()
         self._target_w_m = self._start_w_m.copy()
+        self._yaw_rad = 0.0
+        self._turns = self.plant.config.yaw_joint  # the RSI's A turns the tool (or is refused)
         self._wrench_s = self.plant.wrench_sensor()
         self.sensor = FakeFtSensor(lambda: self._wrench_s.tolist(), ft, clock=self.now_s)
         self._bias = self._initial_bias()
@@ -111,7 +114,7 @@ class SimCell:
         """Run the plant and the devices' schedules up to ``t_s``."""
         while self.now_s() + 0.5 * self._step_s < t_s:
             self._devices_due()
-            self.plant.command_flange(self._target_w_m)
+            self.plant.command_flange(self._target_w_m, self._yaw_rad if self._turns else None)
             self.plant.step()
             self._wrench_s = self.plant.wrench_sensor()
             self._note_truth()
@@ -168,6 +171,8 @@ class SimCell:
         step = self.sampler(RobState(str(self._ipoc)))
         if all(math.isfinite(v) for v in step):
             self._target_w_m = self._target_w_m + np.asarray(step[:3]) / 1000.0
+            if self._turns:
+                self._yaw_rad += math.radians(step[3])
         self._done("robot", now)
 
     def _ft_sample(self, now: float) -> None:
