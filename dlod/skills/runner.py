@@ -72,8 +72,9 @@ class StepResult:
     recognised: str | None = None  # the recognised state after the step
     truth: str | None = None  # the simulation's contacts at the end
     truth_at_change: str | None = None  # and where the detectors put the change
-    overshoot_mm: float | None = None
+    overshoot_mm: float | None = None  # travel after the transition until standstill
     travel_mm: float | None = None
+    stops_at_transition: bool = True  # False for a retreat, which goes its whole way
     duration_s: float = 0.0
     events: list[str] = field(default_factory=list)
 
@@ -86,7 +87,8 @@ class StepResult:
         if self.truth is not None:
             parts.append(f"truth {self.truth}")
         if self.overshoot_mm is not None:
-            parts.append(f"overshoot {self.overshoot_mm:.2f} mm")
+            what = "overshoot" if self.stops_at_transition else "went on after it"
+            parts.append(f"{what} {self.overshoot_mm:.2f} mm")
         parts.append(f"{self.duration_s:.1f} s")
         if not self.ok:
             parts.append(self.reason)
@@ -277,6 +279,7 @@ class TaskRunner:
             duration_s=_float(details.get("duration_s")) or 0.0,
             travel_mm=_float(details.get("travel_mm")),
             overshoot_mm=_float(details.get("overshoot_mm")),
+            stops_at_transition=not isinstance(step, Retreat),
         )
         if isinstance(evidence, Evidence):
             found = evidence.recognition
