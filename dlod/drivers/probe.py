@@ -14,14 +14,14 @@ import asyncio
 import contextlib
 import json
 import math
-import signal
 import sys
 import time
-from collections.abc import Awaitable, Callable, Iterator
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 
 from dlod.drivers.stats import DeviceStats
 from dlod.errors import ConfigError
+from dlod.signals import on_signals
 
 REPORT_EVERY_S = 1.0
 EXIT_OK = 0
@@ -59,7 +59,7 @@ async def watch(
     interrupted = asyncio.Event()
     start_s = time.monotonic()
     end_s, report_s = start_s + seconds, start_s + REPORT_EVERY_S
-    with _signals_set(interrupted):
+    with on_signals(interrupted.set):
         while not interrupted.is_set() and (now_s := time.monotonic()) < end_s:
             until_s = min(report_s, end_s)
             if work is None:
@@ -111,24 +111,6 @@ def ms(seconds: float | None, digits: int = 1) -> str:
     if seconds is None or math.isinf(seconds):
         return "-"
     return f"{seconds * 1e3:.{digits}f} ms"
-
-
-@contextlib.contextmanager
-def _signals_set(event: asyncio.Event) -> Iterator[None]:
-    """SIGINT and SIGTERM set ``event`` while inside (where the loop can take signals)."""
-    loop = asyncio.get_running_loop()
-    taken = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        try:
-            loop.add_signal_handler(signum, event.set)
-        except (NotImplementedError, RuntimeError, ValueError):  # not the main thread
-            continue
-        taken.append(signum)
-    try:
-        yield
-    finally:
-        for signum in taken:
-            loop.remove_signal_handler(signum)
 
 
 async def _sleep_unless(event: asyncio.Event, seconds: float) -> None:

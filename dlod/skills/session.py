@@ -20,9 +20,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import signal
 import sys
-from collections.abc import AsyncIterator, Callable, Iterator, Mapping, Sequence
+from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TextIO
@@ -38,6 +37,7 @@ from dlod.record.loop import TickRecorder
 from dlod.record.messages import detectors_metadata
 from dlod.record.schema import DETECTORS_METADATA, LogLevel
 from dlod.record.writer import Recorder
+from dlod.signals import on_signals
 from dlod.skills.check import check_file
 from dlod.skills.runner import StepResult, TaskReport, TaskRunner
 from dlod.skills.task import TaskFile
@@ -278,11 +278,11 @@ async def _run_on(
             on_step=step_ended,
             on_start=step_started,
         )
-        with _cancelled_by_signals():
+        current = asyncio.current_task()
+        with on_signals(current.cancel if current is not None else lambda: None):
             try:
                 report = await runner.run(task)
             except asyncio.CancelledError:
-                current = asyncio.current_task()
                 if current is not None:
                     current.uncancel()  # handled here: the recording still closes cleanly
                 if ticks is not None:
@@ -305,25 +305,6 @@ async def _recording(
         ticks = TickRecorder(recorder, features=features, wrench=session.cell.wrench, truth=truth)
         loop.add_listener(ticks)
         yield ticks
-
-
-@contextlib.contextmanager
-def _cancelled_by_signals() -> Iterator[None]:
-    """SIGINT and SIGTERM cancel the running task (the loop then ramps the robot down)."""
-    loop = asyncio.get_running_loop()
-    current = asyncio.current_task()
-    taken = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        try:
-            loop.add_signal_handler(signum, current.cancel if current else (lambda: None))
-        except (NotImplementedError, RuntimeError, ValueError):  # not the main thread
-            continue
-        taken.append(signum)
-    try:
-        yield
-    finally:
-        for signum in taken:
-            loop.remove_signal_handler(signum)
 
 
 def _summary(report: TaskReport, loop: ControlLoop, out: TextIO, record: Path | None) -> None:
