@@ -78,3 +78,19 @@ def test_run_needs_a_cell(tmp_path, capsys):
     path.write_text(json.dumps(task))
     assert main(["run", str(path), "--sim"]) == 2
     assert "no simulated cell 'no-such-cell'" in capsys.readouterr().err
+
+
+def test_the_demo_writes_a_recording_and_a_plot(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--task", str(RETREAT), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "task succeeded" in printed
+    assert f"plot: {out / 'demo.png'}" in printed
+    assert read_recording(out / "demo.mcap").complete
+    assert (out / "demo.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_demo_says_where_its_task_is(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # not the repository: the default task is not here
+    assert main(["demo"]) == 2
+    assert "run dlod demo in the repository, or give --task" in capsys.readouterr().err

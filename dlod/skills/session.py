@@ -209,8 +209,10 @@ def control_config(config: Path | None) -> ControlConfig:
     return load_section(config, "control", ControlConfig)
 
 
-async def run(options: RunOptions, out: TextIO = sys.stdout) -> int:
-    """Check the task, open the cell, run and record it; the exit code (module docstring)."""
+async def run(options: RunOptions, out: TextIO | None = None) -> int:
+    """Check the task, open the cell, run and record it; the exit code (module docstring).
+    Progress and the report go to ``out`` (stdout by default)."""
+    out = out or sys.stdout
     checked = check_file(options.task, options.config)
     for line, column, finding in checked.located(checked.warnings):
         out.write(f"{options.task}:{line}:{column}: warning: {finding.message}\n")
