@@ -66,3 +66,17 @@ def test_the_evidence_of_a_step_holds_the_events_and_the_features_at_the_transit
     assert result.events  # e.g. "ft.M_abs L(0, 0, 1, 1) at 2.24 s"
     assert all(e.startswith("ft.") for e in result.events)
     assert result.truth_at_change in ("N", "E/F")  # the detectors' change, near the touch
+
+
+def test_evidence_that_fits_no_successor_stops_the_move():
+    # over the ridge's end the arch rings: an oscillation the F/T table has no row for
+    run = asyncio.run(run_skills(scenarios()["arch-from-face-over-ridge-end"]))
+    first, second = run.report.steps
+    assert first.ok
+    assert not second.ok
+    assert second.reason.startswith("unexpected: ")
+    steps = run.task["steps"]
+    assert isinstance(steps, list)
+    assert second.travel_mm is not None
+    assert second.travel_mm < steps[1]["max_travel_mm"]  # stopped, not run to its end
+    assert run.cell.sampler.speed == 0.0

@@ -148,9 +148,9 @@ class GuardedMove:
         self.evidence.change_s = found.change_t_s
         self.evidence.travel_at_change_mm = self._travel_at(found.change_t_s)
         self.evidence.features = self._features(context)
+        if not self.stop_at_transition:
+            return None  # a retreat reports what it sees and goes its whole way
         if found.state is not None and found.state in self.transition.targets:
-            if not self.stop_at_transition:
-                return None
             return Outcome(True, f"recognised {self.transition.source} -> {found.state}")
         return Outcome(False, f"{found.status.value}: {found}")
 
