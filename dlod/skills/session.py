@@ -39,8 +39,9 @@ from dlod.record.schema import DETECTORS_METADATA, LogLevel
 from dlod.record.writer import Recorder
 from dlod.signals import on_signals
 from dlod.skills.check import check_file
+from dlod.skills.progress import Progress
 from dlod.skills.runner import StepResult, TaskReport, TaskRunner
-from dlod.skills.task import TaskFile
+from dlod.skills.task import TaskFile, step_label
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
 LINK_UP_TIMEOUT_S = 10.0
@@ -253,11 +254,13 @@ async def _run_on(
     name = task.cell.simulation if sim else task.cell.name
     out.write(f"dlod run: {options.task}: {len(task.steps)} steps on {name}\n")
     out.flush()
+    labels = [step_label(k, step) for k, step in enumerate(task.steps)]
+    progress = Progress(out, title=f"{options.task.name} on {name}", steps=labels)
+    loop.add_listener(progress)
     async with _recording(options.record, session, loop, features) as ticks:
 
         def step_ended(result: StepResult) -> None:
-            out.write(result.line() + "\n")
-            out.flush()
+            progress.step_ended(result)
             if ticks is not None:
                 motion = "stopped" if result.ok else "fault"
                 now = session.clock.now_s()
@@ -281,7 +284,7 @@ async def _run_on(
             on_start=step_started,
         )
         current = asyncio.current_task()
-        with on_signals(current.cancel if current is not None else lambda: None):
+        with progress, on_signals(current.cancel if current is not None else lambda: None):
             try:
                 report = await runner.run(task)
             except asyncio.CancelledError:
