@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import re
 import socket
 import struct
 import subprocess
 import sys
 from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -38,8 +40,9 @@ class RsiDriver:
         self.sock.settimeout(COME_S)
         self.address = self.sock.getsockname()
 
-    def exchange(self, cycles: int, z_mm: float = 0.0) -> list[np.ndarray]:
-        """Answer ``cycles`` datagrams with RKorr Z = ``z_mm``; the RIst X, Y, Z they carried."""
+    def exchange(self, cycles: int, z_mm: float = 0.0, a_deg: float = 0.0) -> list[np.ndarray]:
+        """Answer ``cycles`` datagrams with RKorr Z = ``z_mm``, A = ``a_deg``; the RIst X, Y, Z
+        they carried."""
         poses = []
         for _ in range(cycles):
             data, source = self.sock.recvfrom(65535)
@@ -50,7 +53,7 @@ class RsiDriver:
                 poses.append(np.array([float(v) for v in pose.groups()]))
             reply = (
                 f'<Sen Type="ImFree"><EStr>test</EStr><RKorr X="0.0000" Y="0.0000" '
-                f'Z="{z_mm:.4f}" A="0.0000" B="0.0000" C="0.0000"/>'
+                f'Z="{z_mm:.4f}" A="{a_deg:.4f}" B="0.0000" C="0.0000"/>'
                 f"<IPOC>{ipoc[1].decode()}</IPOC></Sen>"
             )
             self.sock.sendto(reply.encode(), source)
@@ -143,6 +146,20 @@ def test_the_robot_drives_the_plant_and_the_sensor_feels_the_contact(driver):
     assert np.all(host.noise[3:] < 1e-4)
     assert np.all(host.noise[:3] < 0.5)
     assert np.all(np.abs(felt - change) <= host.change_tolerance())
+
+
+def test_rsi_a_corrections_turn_the_tool_of_a_plant_with_a_yaw_joint(driver):
+    scenario = replace(scenarios()["arch-onto-ceiling"], yaw_joint=True)
+    config = CellConfig(scenario, driver.address, CanLink.parse("virtual:cell-yaw"), None, False)
+    with Cell(config) as cell:
+        start = driver.exchange(10)
+        driver.exchange(50, a_deg=0.06)  # 3 degrees at 5 deg/s, about the base Z axis
+        end = driver.exchange(100)
+        tip = cell.plant.dlo_points_w_m()[-1] - cell.plant.flange_w_m()
+    assert cell.plant.yaw_target_rad() == pytest.approx(math.radians(3.0), abs=1e-6)
+    assert cell.plant.yaw_rad() == pytest.approx(math.radians(3.0), abs=1e-4)
+    assert math.degrees(math.atan2(tip[1], tip[0])) == pytest.approx(3.0, abs=1.0)  # swinging
+    assert end[-1] == pytest.approx(start[0], abs=1e-3)  # it turned on the spot
 
 
 def test_realtime_cell_streams_frames_and_keeps_sending(driver):
