@@ -35,7 +35,7 @@ import mujoco
 from fakes.camera import Renderer
 from fakes.ft_sensor.device import FakeFtSensor
 from fakes.plant.materials import HOSE
-from fakes.plant.motion import targets
+from fakes.plant.motion import poses
 from fakes.robot import RobotConfig, RsiController
 from fakes.scenarios.catalog import scenarios
 from fakes.scenarios.frames import FRAME_PERIOD_S, cell_camera
@@ -59,7 +59,7 @@ def main() -> None:
     os.sched_setaffinity(0, {cores[0]})
     hose = [s for s in scenarios().values() if s.material is HOSE]
     for scenario in hose:
-        rest(scenario.material, scenario.pitch_deg)  # settle (and cache) outside the timing
+        rest(scenario.material, scenario.pitch_deg, scenario.yaw_joint)  # settle (and cache) first
     machine = platform.processor() or platform.machine()
     print(f"{machine}, {os.cpu_count()} cores, mujoco {mujoco.__version__}")
     if args.cell:
@@ -96,10 +96,10 @@ def _physics(scenario: Scenario, with_fakes: bool) -> tuple[float, float]:
     cycle_steps = round(CYCLE_S / period)
     frame_steps = round(FRAME_PERIOD_S / period)
     started = time.perf_counter()
-    for k, target in enumerate(targets(plant.flange_target_w_m(), scenario.moves, period)):
+    for k, (target, yaw) in enumerate(poses(plant.flange_target_w_m(), scenario.moves, period)):
         if k >= steps:
             break
-        plant.command_flange(target)
+        plant.command_flange(target, yaw if scenario.yaw_joint else None)
         plant.step()
         wrench = tuple(float(v) for v in plant.wrench_sensor())
         plant.ground_truth()

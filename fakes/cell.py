@@ -1,14 +1,15 @@
 """The whole simulated cell: the plant with the fake robot, F/T sensor and camera around it.
 
 ``python -m fakes.cell --scenario NAME [--rsi HOST:PORT] [--can LINK] [--camera-port PORT]
-[--realtime | --fast] [--faults SPEC] [--truth FILE] [--seconds S]``
+[--realtime | --fast] [--faults SPEC] [--truth FILE] [--seconds S] [--yaw]``
 
 The scenario gives the cell (material, obstacles, the DLO at rest); its scripted moves are not
 played: the flange follows the fake robot, and the robot follows the RSI corrections of whoever
 answers at ``--rsi`` (the dlod daemon). The robot's base frame is the world frame in mm; its
 TCP is the flange (the sensor's face), starting where the scenario starts. When the scenario's
-plant has a yaw joint, RSI's A (the turn about the base Z axis) turns the tool: the cell opens
-the A correction to +-``YAW_CORRECTION_DEG`` and the plant's yaw follows the robot's A.
+plant has a yaw joint (``--yaw`` gives it one), RSI's A (the turn about the base Z axis) turns
+the tool: the cell opens the A correction to +-``YAW_CORRECTION_DEG`` and the plant's yaw
+follows the robot's A.
 
 - ``--realtime`` (default): the physics runs in its own thread paced to the wall clock, the
   robot on absolute 12 ms deadlines; F/T sensor and camera on the monotonic clock.
@@ -385,7 +386,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"no scenario {args.scenario!r}; `python -m fakes.scenarios list` names them")
     try:
         config = CellConfig(
-            scenario=found[args.scenario],
+            scenario=replace(found[args.scenario], yaw_joint=True)
+            if args.yaw
+            else found[args.scenario],
             rsi_address=_address(args.rsi),
             can=CanLink.parse(args.can),
             camera_port=None if args.camera_port < 0 else args.camera_port,
@@ -429,6 +432,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--faults", default="", help="fault spec, see fakes/faults.py")
     parser.add_argument("--truth", type=Path, help="also write the ground truth here (JSON lines)")
     parser.add_argument("--seconds", type=float, help="stop after this much scenario time")
+    parser.add_argument(
+        "--yaw", action="store_true", help="give the plant a yaw joint: RSI's A turns the tool"
+    )
     return parser
 
 

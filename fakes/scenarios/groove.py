@@ -8,8 +8,10 @@ bring it against the face F1 and move it down along F1 onto F2. The names are th
 edge of the far wall, E3 the near wall's outer top edge, F1 the near wall's inner face, F2 the
 channel floor.
 
-With the gripper translating only, the plant produces the first three states, not the last
-two; the scenario (``EXPECTED``) is ``N -> E/E1 -> E/E1 & E/E3 -> E/E3``.
+The plant produces the first three states, not the last two; the scenario (``EXPECTED``) is
+``N -> E/E1 -> E/E1 & E/E3 -> E/E3``, with the gripper translating only. Turning the tool about
+the vertical (``PlantConfig.yaw_joint``, RSI's A) does not get it further either: see "With a
+turn" at the end.
 
 **Geometry.** The hose (polyurethane, 6/4 mm, 300 mm) leaves the clamp pointing up 20 degrees
 (``pitch_deg=-20``): it rises to a flat top 150 mm out and its outer half is almost level
@@ -58,8 +60,39 @@ times the angle's tangent before more than the end touches; moving the gripper t
 the hose's crossing of the near wall some 200 mm along the wall, off it. With a groove along the
 hose E/F1 and E/F1 & E/F2 are easy (lower the hose into the channel, move it sideways against
 F1, lower it onto the floor), but then it never touches two top edges at once, and its first
-touch of E1 is with its end (V/E1). So the sequence stops at the trigger: after it the paper's
-insertion needs the gripper to turn the hose into the groove's direction.
+touch of E1 is with its end (V/E1). So the sequence stops at the trigger.
+
+**With a turn.** Turning the tool about the vertical (``PlantConfig.yaw_joint``) turns the hose in
+plan, but from the trigger it does not reach E/F1. Found by simulation: some 110 pressing-only
+runs over a grid (pitch -14 to -17, groove at 2 to 5 degrees, walls 3 or 5 mm thick, 16 mm
+high, E1 crossed 140 to 210 mm out) and some 40 with turns (about the flange, about the E1
+contact, between E3 and E1; with pressing, lifting and pushing along the hose):
+
+- E/F1 is the hose's body against F1 below the edge: the part beyond E1 must fall faster than
+  it leaves the wall. Level at E1, as here, it never does: turned clockwise (towards the wall)
+  the free part swings over E1 onto the wall's top face (-4 degrees about the flange: E3 lost
+  at -0.9, the end on the top face at -1.9, off the wall's outside at -3).
+- The free part hangs into the channel where it leaves E1 descending: E1 past the crest of the
+  pitched-up hose, E3 before it (pitch -14 or -15, walls 4 to 5 mm, 2.5 to 4 degrees: its end
+  hangs 10 to 12 mm below the wall's top at the trigger, its side 0.3 to 1.8 mm off F1). But an
+  edge under a descending hose pushes it into the channel, away from F1 (the contact normal
+  leans by atan(slope / sin(angle)), far beyond friction's 11 degrees), and only a turn towards
+  the wall holds it back.
+- Turning about the flange slides the hose outwards over E1: the free part shortens and rises
+  (-3 degrees: its end from 11 mm below the top back over the wall). Turning about the E1
+  contact keeps the free part but moves the gripper towards the wall, 3 mm a degree. Where the
+  hose rises from the gripper, below the wall's top, to E3 50 to 60 mm out, it meets the wall's
+  outer face and jams (the flange 3 to 5 mm off its target, 0.6 N·m twisting the wrist), then
+  pivots on E3 and slides out over E1. Where E3 is touched by the gripper's own end of the hose
+  (pitch -14, 2.5 degrees), the gripper may move in: the turn brings the hose's side to 0.26 mm
+  off F1, where the edge's push holds it, until at -0.8 to -0.9 degrees the gripper's end slides
+  off E3 onto the wall's top (E1 and the top face: the trigger lost, no F1).
+- Pressing, the wall under the hose is a fulcrum: lowering the gripper lifts the free part, so
+  even against F1 the hose would not go down onto F2 by lowering.
+
+The paper's insertion thus needs the hose's first part to pass over the near wall (the gripper
+above the channel), which a gripper that cannot tilt reaches only by lifting the hose off the
+groove between the trigger and E/F1.
 """
 
 from __future__ import annotations
@@ -104,7 +137,7 @@ def groove_geometry(layout: GrooveLayout | None = None) -> GrooveGeometry:
     """The groove placed under the hose at rest: turned, crossed at ``crossing_x_m``, its
     near wall ``gap_m`` under the hose."""
     lay = layout or GrooveLayout()
-    at = rest(HOSE, lay.pitch_deg, yaw_joint=True)
+    at = rest(HOSE, lay.pitch_deg)
     turn = math.radians(-lay.yaw_deg)  # > 0: the hose passes from the near wall to the channel
     if turn <= 0:
         raise ValueError("the groove must be turned clockwise (yaw_deg < 0) against the hose")
@@ -148,7 +181,7 @@ def groove_task(layout: GrooveLayout | None = None) -> Scenario:
         note=(
             "the hose, crossing the U-groove at 6 degrees, is lowered onto the near wall's inner "
             "top edge E1, pivots onto its outer top edge E3 (the paper's double-contact trigger) "
-            "and, pressed on, leaves E1; the paper's E/F1 and E/F1 & E/F2 need a turn"
+            "and, pressed on, leaves E1; turning the tool does not bring it onto F1"
         ),
     )
 
