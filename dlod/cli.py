@@ -225,7 +225,7 @@ def _run_reporting(call: Callable[[], int], command: str) -> int:
         return 1
 
 
-DEMO_TASK = Path("examples/tasks/hose_into_groove.json")
+DEMO_TASK = Path("examples/tasks/groove_demo.json")
 
 
 def _add_demo(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -234,9 +234,9 @@ def _add_demo(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         help="the paper's groove task on the simulated cell: a recording and a plot",
         description=(
             "Run the paper's task of inserting a hose into a U-groove by contact-state "
-            "transitions (examples/tasks/hose_into_groove.json) on the simulated cell, in "
-            "simulated time; write the recording (MCAP) and a plot of |M|, the events and the "
-            "states into --out."
+            "transitions, as far as the simulated cell takes it (examples/tasks/groove_demo.json: "
+            "N -> E/E1 -> E/E1 & (E/E2 | E/E3) -> N), in simulated time; write the recording "
+            "(MCAP) and a plot of |M|, the events and the states into --out."
         ),
     )
     demo.add_argument("--task", type=Path, default=DEMO_TASK, help=f"default {DEMO_TASK}")

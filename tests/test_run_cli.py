@@ -94,3 +94,15 @@ def test_the_demo_says_where_its_task_is(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)  # not the repository: the default task is not here
     assert main(["demo"]) == 2
     assert "run dlod demo in the repository, or give --task" in capsys.readouterr().err
+
+
+def test_the_readme_main_job_is_the_demo_and_the_demo_task_succeeds(tmp_path, capsys, monkeypatch):
+    readme = (ROOT / "README.md").read_text()
+    command = readme.split("<!-- main-command -->")[1].split("```")[1]
+    assert command.strip().endswith(".venv/bin/dlod demo")
+    monkeypatch.chdir(ROOT)  # where the README's command runs
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "3 steps on groove-insertion" in out
+    assert out.count("ok   ") == 6  # three steps, live and in the report
+    assert "task succeeded" in out

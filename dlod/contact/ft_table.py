@@ -96,3 +96,22 @@ E/F→E/V→E/F | (0,b,c,±1)   | (0,-1,-1,1)  | —            # 5/5 detected
 """,
 )
 # END DERIVED
+
+
+SECOND_CONTACT_TABLE = SignatureTable.parse(
+    FT_FEATURES,
+    kinds=FT_KINDS,
+    text="""
+N→V/F       | (0,b,1,1)    | (0,f,g,h)    | —
+N→E/E       | (0,b,1,1)    | (0,f,g,h)    | —
+N→E/F       | (0,b,1,1)    | (0,f,g,h)    | —
+""",
+)
+"""A new contact while another is kept (``move_until``: ``E/E1`` kept, ``E/E2 | E/E3`` next).
+
+Not derived, reasoned (the graph describes one contact; paper footnote 2: the second contact is
+the trigger of the next motion): the kept contact already loads the sensor, so |M| may already
+rise or fall (b any) when the new one begins; the new one stiffens the DLO against the motion,
+bending |M| upwards (slope after it rising, c = d = 1), without a jump. |F| is left free (it is
+noise under the cell's sensor); an oscillation is no new contact. Checked on the groove
+(``groove-insertion``: E/E1 kept, E3 comes at L(0,1,1,1)); one scenario is all there is."""

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 from dlod.contact import PAPER_GRAPH, ContactExpression, ContactPattern, ContactState
 from dlod.contact.contacts import NoContact
+from dlod.contact.ft_table import FT_TABLE, SECOND_CONTACT_TABLE
 from dlod.control.loop import ControlLoop, Outcome
 from dlod.control.trajectory import YawMove
 from dlod.features.stream import FeatureStream
@@ -38,6 +39,7 @@ from dlod.skills.recognition import (
 )
 from dlod.skills.task import (
     AnyStep,
+    MoveUntil,
     Retreat,
     Rotate,
     TaskFile,
@@ -230,7 +232,8 @@ class TaskRunner:
                 for detector in detectors:
                     self.stream.attach(feature, detector)
             config = RecognitionConfig(combine=detect.combine, pair_window_s=detect.window_s)
-            recognizer = Recognizer(self._sensors(features), config=config)
+            second = isinstance(step, MoveUntil) and transition.source is ContactState.N
+            recognizer = Recognizer(self._sensors(features, second_contact=second), config=config)
         return GuardedMove(
             label,
             step.linear_move(),
@@ -249,11 +252,14 @@ class TaskRunner:
         now, start = self.loop.cell.sampler.offset, self._start
         return (now[0] - start[0], now[1] - start[1], now[2] - start[2], now[3] - start[3])
 
-    def _sensors(self, features: Sequence[str]) -> list[Sensor]:
+    def _sensors(self, features: Sequence[str], *, second_contact: bool = False) -> list[Sensor]:
+        """The sensors the features come from; with ``second_contact`` (a new contact while
+        one is kept) the F/T sensor reads the second-contact table."""
         sensors = []
         if any(f.startswith("ft.") for f in features):
             detection = FT_DETECTION.get(self.material, FT_DETECTION["hose"])
-            sensors.append(ft_sensor(detection))
+            table = SECOND_CONTACT_TABLE if second_contact else FT_TABLE
+            sensors.append(ft_sensor(detection, table))
         if any(f.startswith("vision.") for f in features):
             sensors.append(vision_sensor(VISION_LATENCY_S))
         return sensors
