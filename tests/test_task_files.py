@@ -106,7 +106,7 @@ def _findings(task: dict[str, Any], cell: CellLimits | None = None) -> list[tupl
 def test_the_examples_are_the_groove_task_and_one_per_primitive():
     names = {p.stem for p in TASKS}
     skills = {"establish_contact", "move_until", "rotate", "retreat", "wait_stable"}
-    assert names == {"hose_into_groove"} | skills
+    assert names == {"hose_into_groove", "groove_demo"} | skills
     for skill in skills:
         model = load_task(EXAMPLES / "tasks" / f"{skill}.json").model
         assert skill in {s.skill for s in model.steps}
