@@ -100,13 +100,15 @@ class GuardedMove:
         profile = context.sampler.start(self.move)
         if self.recognizer is not None:
             self.recognizer.reset()
-            self._blank_ramps(profile, context)
+            self._blank_ramps(self.recognizer, profile, context)
 
     def step(self, context: TickContext) -> Outcome | None:
         sampler = context.sampler
         self._travel.append((context.now_s, sampler.travel))
         if self._stopping is not None:
-            return self._finish(context) if sampler.phase is Phase.DONE else None
+            if sampler.phase is not Phase.DONE:
+                return None
+            return self._done(self._stopping.ok, self._stopping.reason, context)
         events = self._gated(context)
         if self.recognizer is not None:
             found = self.recognizer.on_events(
@@ -162,11 +164,9 @@ class GuardedMove:
         if self.recognizer is not None:
             ramp_s = context.sampler.speed / decel
             self.recognizer.blank(context.now_s, context.now_s + ramp_s + RAMP_BLANK_MARGIN_S)
-        return self._finish(context) if context.sampler.phase is Phase.DONE else None
-
-    def _finish(self, context: TickContext) -> Outcome:
-        assert self._stopping is not None  # noqa: S101 - called only once stopping
-        return self._done(self._stopping.ok, self._stopping.reason, context)
+        if context.sampler.phase is not Phase.DONE:
+            return None
+        return self._done(outcome.ok, outcome.reason, context)
 
     def _done(self, ok: bool, reason: str, context: TickContext) -> Outcome:
         travel = context.sampler.travel
@@ -193,14 +193,14 @@ class GuardedMove:
                 values[feature] = sample.value
         return values
 
-    def _blank_ramps(self, profile: Profile, context: TickContext) -> None:
+    @staticmethod
+    def _blank_ramps(recognizer: Recognizer, profile: Profile, context: TickContext) -> None:
         """Tell recognition when the gripper accelerates and brakes (on the loop's clock)."""
-        assert self.recognizer is not None  # noqa: S101 - checked by the caller
         offset = context.now_s - context.sampler.now_s
         for segment in profile.segments:
             if segment.phase is not Phase.CRUISING:
                 start = segment.t0_s + offset - RAMP_BLANK_MARGIN_S
-                self.recognizer.blank(start, segment.t1_s + offset + RAMP_BLANK_MARGIN_S)
+                recognizer.blank(start, segment.t1_s + offset + RAMP_BLANK_MARGIN_S)
 
 
 class Turn:
