@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from pathlib import Path
 
 import pytest
 
@@ -107,3 +108,20 @@ async def test_cancelling_a_run_stops_the_robot_before_it_ends(scenario):
     assert cell.sampler.phase is Phase.DONE
     assert 1.0 < -cell.tcp_offset_mm[2] < 4.0  # 0.8 s at up to 4 mm/s, and the ramp
     assert cell.sampler.speed == 0.0
+
+
+async def test_a_task_step_that_would_leave_the_workspace_is_refused_and_reported(scenario):
+    import json
+
+    from dlod.skills.runner import TaskRunner
+    from dlod.skills.task_file import parse_task
+
+    task = json.loads((Path(__file__).parents[1] / "examples/tasks/retreat.json").read_text())
+    task["steps"][0]["max_travel_mm"] = 80  # up 80 mm: the box allows 50 above the start
+    cell = SimCell(scenario)
+    loop = loop_on(cell, workspace_min_mm=(-50, -50, -50), workspace_max_mm=(50, 50, 50))
+    report = await TaskRunner(loop, material="wire").run(parse_task(json.dumps(task)).model)
+    (result,) = report.steps
+    assert not result.ok
+    assert result.reason.startswith("refused: control: the move would take z to 80.0 mm")
+    assert cell.tcp_offset_mm == (0.0, 0.0, 0.0)  # nothing moved

@@ -20,11 +20,12 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from dlod.contact import PAPER_GRAPH, ContactExpression, ContactPattern, ContactState
+from dlod.contact import ContactExpression, ContactPattern, ContactState
 from dlod.contact.contacts import NoContact
 from dlod.contact.ft_table import FT_TABLE, SECOND_CONTACT_TABLE
 from dlod.control.loop import ControlLoop, Outcome
 from dlod.control.trajectory import YawMove
+from dlod.errors import SafetyLimitError
 from dlod.features.stream import FeatureStream
 from dlod.skills.check import alternatives, implies, one_transition
 from dlod.skills.primitives import Evidence, GuardedMove, Transition, Turn, WaitStable
@@ -118,9 +119,7 @@ class TaskReport:
         return "\n".join(lines)
 
 
-def step_transition(
-    start: ContactExpression, end: ContactExpression, graph: object = PAPER_GRAPH
-) -> Transition | None:
+def step_transition(start: ContactExpression, end: ContactExpression) -> Transition | None:
     """The one contact a step changes, from A to E; None when none changes (a turn, a wait).
 
     A new contact in E comes from N, or from a contact of A that E no longer names when one
@@ -204,7 +203,10 @@ class TaskRunner:
         skill = self._skill(label, step, transition)
         if self.on_start is not None:
             self.on_start(index, step, self.stream)
-        outcome = await self.loop.run(skill)
+        try:
+            outcome = await self.loop.run(skill)
+        except SafetyLimitError as refused:  # the move would break a limit: it never started
+            outcome = Outcome(False, f"refused: {refused}")
         return self._result(index, label, step, transition, outcome)
 
     def _skill(
