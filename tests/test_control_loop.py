@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import json
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,8 @@ from dlod.control.loop import ControlLoop, Outcome, TickContext
 from dlod.control.safety import ControlConfig, SafetyMonitor
 from dlod.control.trajectory import LinearMove, Phase
 from dlod.features.stream import FeatureStream
+from dlod.skills.runner import TaskRunner
+from dlod.skills.task_file import parse_task
 from fakes.scenarios.catalog import scenarios
 from fakes.sim import SimCell
 
@@ -111,11 +114,6 @@ async def test_cancelling_a_run_stops_the_robot_before_it_ends(scenario):
 
 
 async def test_a_task_step_that_would_leave_the_workspace_is_refused_and_reported(scenario):
-    import json
-
-    from dlod.skills.runner import TaskRunner
-    from dlod.skills.task_file import parse_task
-
     task = json.loads((Path(__file__).parents[1] / "examples/tasks/retreat.json").read_text())
     task["steps"][0]["max_travel_mm"] = 80  # up 80 mm: the box allows 50 above the start
     cell = SimCell(scenario)
