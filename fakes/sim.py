@@ -24,7 +24,7 @@ fakes.cell`` serves the same plant over the real ones.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,9 +42,6 @@ from fakes.scenarios.scenario import Scenario, start
 PAPER_RESOLUTION = FtSensorConfig(torque_scale=0.01)  # as fakes.cell's board
 TARE_SAMPLES = 100
 
-VisionPipeline = Callable[[Any], tuple[Mapping[str, float], bool, str]]
-"""``pipeline(rendering) -> (values by vision feature name, valid, reason)``."""
-
 
 @dataclass(frozen=True)
 class TruthChange:
@@ -58,7 +55,9 @@ class SimCell:
     """A scenario's cell in simulated time (see the module docstring).
 
     :param scenario: the cell: material, obstacles, the DLO at rest (its moves are not played).
-    :param vision: renders frames and extracts features at the camera's rate when given.
+    :param camera: render the fake camera's frames (``fakes.scenarios.frames.cell_camera``) at
+        ``camera_period_s`` and push their vision features (``dlod.features.vision``, difference
+        mode, the reference the empty cell at the first frame) to the stream.
     """
 
     def __init__(
@@ -69,8 +68,7 @@ class SimCell:
         ft_period_s: float = 0.002,
         camera_period_s: float = 0.04,
         ft: FtSensorConfig = PAPER_RESOLUTION,
-        vision: VisionPipeline | None = None,
-        render: Callable[[Plant], Any] | None = None,
+        camera: bool = False,
     ) -> None:
         self.scenario = scenario
         self.plant = start(scenario)
@@ -85,7 +83,7 @@ class SimCell:
         self.sensor = FakeFtSensor(lambda: self._wrench_s.tolist(), ft, clock=self.now_s)
         self._bias = self._initial_bias()
         self._periods = {"robot": robot_cycle_s, "ft": ft_period_s, "camera": camera_period_s}
-        self._vision, self._render = vision, render
+        self._camera = _Camera() if camera else None
         self._due = {name: self.now_s() for name in self._periods}
         self._last = dict.fromkeys(self._periods, -math.inf)
         self._stream: FeatureStream | None = None
@@ -127,7 +125,7 @@ class SimCell:
 
     def ages_s(self, now_s: float) -> Mapping[str, float]:
         """Age of each device's newest value (the camera only with a vision pipeline)."""
-        devices = ("robot", "ft", "camera") if self._vision is not None else ("robot", "ft")
+        devices = ("robot", "ft", "camera") if self._camera is not None else ("robot", "ft")
         return {name: now_s - self._last[name] for name in devices}
 
     # -- the truth ----------------------------------------------------------------------------
@@ -155,7 +153,7 @@ class SimCell:
             self._robot_cycle(now)
         if self._is_due("ft", now):
             self._ft_sample(now)
-        if self._vision is not None and self._is_due("camera", now):
+        if self._camera is not None and self._is_due("camera", now):
             self._frame(now)
 
     def _is_due(self, device: str, now: float) -> bool:
@@ -184,11 +182,11 @@ class SimCell:
         self._done("ft", now)
 
     def _frame(self, now: float) -> None:
-        if self._vision is None or self._render is None:
+        if self._camera is None:
             return
-        values, valid, reason = self._vision(self._render(self.plant))
+        features = self._camera.features(self.plant)
         if self._stream is not None:
-            self._stream.push_vision(now, values, valid=valid, reason=reason)
+            self._stream.push_vision_features(now, features)
         self._done("camera", now)
 
     def _done(self, device: str, now: float) -> None:
@@ -208,3 +206,24 @@ class SimCell:
         truth = self.plant.ground_truth()
         if truth.contacts != self.truth[-1].truth.contacts:
             self.truth.append(TruthChange(round(self.now_s(), 6), truth))
+
+
+class _Camera:
+    """The fake camera's frames turned into vision features, in process (simulated time)."""
+
+    def __init__(self) -> None:
+        from dlod.features.vision import VisionPipeline
+        from fakes.camera import Renderer
+        from fakes.scenarios.frames import cell_camera
+
+        self._renderer = Renderer(cell_camera())
+        self._pipeline: VisionPipeline | None = None
+        self._pipeline_type = VisionPipeline
+        self.frames = 0
+
+    def features(self, plant: Plant) -> Any:  # noqa: ANN401 - VisionFeatures, imported lazily
+        rendering = self._renderer.render(plant.scene())
+        if self._pipeline is None:  # the stationary camera's reference: the cell without the DLO
+            self._pipeline = self._pipeline_type(reference=rendering.reference_bgr)
+        self.frames += 1
+        return self._pipeline.process(rendering.image_bgr)

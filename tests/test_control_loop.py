@@ -123,3 +123,15 @@ async def test_a_task_step_that_would_leave_the_workspace_is_refused_and_reporte
     assert not result.ok
     assert result.reason.startswith("refused: control: the move would take z to 80.0 mm")
     assert cell.tcp_offset_mm == (0.0, 0.0, 0.0)  # nothing moved
+
+
+async def test_the_simulated_camera_feeds_vision_features_at_its_frame_rate():
+    cell = SimCell(scenarios()["arch-onto-ceiling"], camera=True)
+    loop = loop_on(cell)
+    up = LinearMove(direction=(0, 0, 1), speed_mm_s=2, accel_mm_s2=20, max_travel_mm=2)
+    assert (await loop.run(MoveOnce(up))).ok
+    series = loop.stream.series("vision.p_v")
+    assert len(series) == pytest.approx(cell.now_s() / 0.04, abs=2)  # 25 frames a second
+    assert series.valid.all()  # one hose, seen whole
+    assert series.value[-1] < series.value[0] - 1.0  # its free end rose in the image (v down)
+    assert "camera" in cell.ages_s(cell.now_s())

@@ -79,9 +79,7 @@ class RunOptions:
 class SimSession:
     """The simulated cell of a scenario, in simulated time (imports ``fakes``)."""
 
-    devices: tuple[str, ...] = ("robot", "ft")
-
-    def __init__(self, simulation: str, control: ControlConfig) -> None:
+    def __init__(self, simulation: str, control: ControlConfig, *, camera: bool = False) -> None:
         try:
             from fakes.scenarios.catalog import scenarios
             from fakes.sim import SimCell
@@ -91,8 +89,9 @@ class SimSession:
         if simulation not in found:
             known = ", ".join(sorted(found))
             raise ConfigError(None, f"no simulated cell {simulation!r}; known: {known}")
-        self.sim = SimCell(found[simulation])
+        self.sim = SimCell(found[simulation], camera=camera)
         self.cell: CellIO = self.sim
+        self.devices: tuple[str, ...] = ("robot", "ft", "camera") if camera else ("robot", "ft")
         self.stream = FeatureStream()
         self.sim.connect(self.stream)
         self.clock: Clock = SimulatedClock(
@@ -235,7 +234,8 @@ async def _session(
         simulation = options.simulation or task.cell.simulation
         if simulation is None:
             raise ConfigError(options.task, "no simulated cell: give --simulation NAME", "cell")
-        yield SimSession(simulation, control)
+        camera = any(f.startswith("vision.") for f in _features(task))
+        yield SimSession(simulation, control, camera=camera)
         return
     if config is None:
         raise ConfigError(None, "give --config CELL.toml (or --sim)", key="config")
