@@ -128,6 +128,10 @@ class SimCell:
         devices = ("robot", "ft", "camera") if self._camera is not None else ("robot", "ft")
         return {name: now_s - self._last[name] for name in devices}
 
+    def frame(self) -> tuple[float, Any] | None:
+        """The newest camera frame and its stamp (None without a camera or before the first)."""
+        return None if self._camera is None else self._camera.newest
+
     # -- the truth ----------------------------------------------------------------------------
 
     def truth_at(self, t_s: float) -> GroundTruth:
@@ -184,7 +188,7 @@ class SimCell:
     def _frame(self, now: float) -> None:
         if self._camera is None:
             return
-        features = self._camera.features(self.plant)
+        features = self._camera.features(self.plant, now)
         if self._stream is not None:
             self._stream.push_vision_features(now, features)
         self._done("camera", now)
@@ -220,9 +224,11 @@ class _Camera:
         self._pipeline: VisionPipeline | None = None
         self._pipeline_type = VisionPipeline
         self.frames = 0
+        self.newest: tuple[float, Any] | None = None  # (stamp, BGR image) of the last frame
 
-    def features(self, plant: Plant) -> Any:  # noqa: ANN401 - VisionFeatures, imported lazily
+    def features(self, plant: Plant, now_s: float) -> Any:  # noqa: ANN401 - VisionFeatures
         rendering = self._renderer.render(plant.scene())
+        self.newest = (now_s, rendering.image_bgr)
         if self._pipeline is None:  # the stationary camera's reference: the cell without the DLO
             self._pipeline = self._pipeline_type(reference=rendering.reference_bgr)
         self.frames += 1

@@ -3,9 +3,12 @@ file is a located error and moves nothing."""
 
 from __future__ import annotations
 
+import base64
 import json
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
 from dlod.cli import main
@@ -106,3 +109,20 @@ def test_the_readme_main_job_is_the_demo_and_the_demo_task_succeeds(tmp_path, ca
     assert "3 steps on groove-insertion" in out
     assert out.count("ok   ") == 6  # three steps, live and in the report
     assert "task succeeded" in out
+
+
+def test_a_run_watching_vision_records_the_frames_as_jpeg(tmp_path, capsys):
+    task = json.loads((ROOT / "examples" / "tasks" / "establish_contact.json").read_text())
+    slope = {"k": 10, "eps_search": 4, "sigma_max": 2.0, "maxdev_max": 6, "dm_ratio_min": 0.5}
+    task["steps"][0]["detect"] = {"features": ["vision.p_v"], "slope": slope | {"dm_min": 0.02}}
+    task["steps"][0]["max_travel_mm"] = 3
+    record = tmp_path / "run.mcap"
+    main(["run", str(_task_with(tmp_path, json.dumps(task))), "--sim", "--record", str(record)])
+    recording = read_recording(record)
+    frames = recording.of("/camera/jpeg")
+    assert recording.topics["/camera/jpeg"].schema_name == "foxglove.CompressedImage"
+    samples = len(recording.of(feature_topic("vision.p_v")))
+    assert abs(len(frames) - samples) <= 1  # a frame per sample (and the one at t = 0)
+    image = cv2.imdecode(np.frombuffer(base64.b64decode(frames[0].data["data"]), np.uint8), 1)
+    assert image is not None
+    assert image.shape == (480, 640, 3)

@@ -8,14 +8,19 @@
 
 Per tick: every new sample of the watched features, the internals of their detectors, the
 events, the robot's commanded offset and the correction of the tick, the newest tared wrench,
-and (simulated) the ground truth when it changes. A step's end, a recognised state and a fault
-go to ``/state`` and ``/log``. Everything is put on the recorder's queue; nothing here waits.
+a new camera frame when the cell offers frames (the simulated camera; JPEG-encoded in the
+recorder's child), and (simulated) the ground truth when it changes. A step's end, a recognised
+state and a fault go to ``/state`` and ``/log``. Everything is put on the recorder's queue;
+nothing here waits.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
 
 from dlod.control.loop import TickContext
 from dlod.record.messages import (
@@ -44,6 +49,8 @@ from dlod.record.writer import Recorder
 TruthNow = Callable[[float], tuple[str, Sequence[str]]]
 """``truth(t_s) -> (state, contacts)`` of the simulation."""
 WrenchNow = Callable[[], Sequence[float] | None]
+FrameNow = Callable[[], tuple[float, NDArray[np.uint8]] | None]
+"""``frame() -> (capture stamp, BGR image)`` of the newest camera frame, or None."""
 
 
 class TickRecorder:
@@ -56,11 +63,14 @@ class TickRecorder:
         features: Sequence[str],
         wrench: WrenchNow | None = None,
         truth: TruthNow | None = None,
+        frame: FrameNow | None = None,
     ) -> None:
         self.recorder = recorder
         self.features = tuple(features)
         self._wrench = wrench
         self._truth = truth
+        self._frame = frame
+        self._frame_t = -math.inf
         self._last_t: dict[str, float] = dict.fromkeys(self.features, -math.inf)
         self._last_truth: tuple[str, tuple[str, ...]] | None = None
         self._previous_offset = (0.0, 0.0, 0.0, 0.0)
@@ -79,6 +89,10 @@ class TickRecorder:
         wrench = self._wrench() if self._wrench is not None else None
         if wrench is not None:
             self.recorder.record(WRENCH, now, wrench_message(wrench, wrench))
+        newest = self._frame() if self._frame is not None else None
+        if newest is not None and newest[0] > self._frame_t:
+            self._frame_t = newest[0]
+            self.recorder.record_image(newest[0], newest[1])  # JPEG-encoded in the child
         if self._truth is not None:
             state, contacts = self._truth(now)
             key = (state, tuple(sorted(contacts)))

@@ -306,8 +306,14 @@ async def _recording(
         yield None
         return
     async with Recorder(path, clock=session.clock.now_s) as recorder:
-        truth = session.truth_contacts if isinstance(session, SimSession) else None
-        ticks = TickRecorder(recorder, features=features, wrench=session.cell.wrench, truth=truth)
+        simulated = isinstance(session, SimSession)
+        ticks = TickRecorder(
+            recorder,
+            features=features,
+            wrench=session.cell.wrench,
+            truth=session.truth_contacts if simulated else None,
+            frame=session.sim.frame if isinstance(session, SimSession) else None,
+        )
         loop.add_listener(ticks)
         yield ticks
 
