@@ -21,7 +21,6 @@ from fakes.scenarios.recorded import recorded
 from fakes.scenarios.scenario import Scenario, ScenarioRun
 
 FEATURES = ("ft.M_abs", "ft.F_abs")
-MATERIALS = {"hose": "hose", "wire": "wire", "ruler": "ruler"}
 
 
 def scenario_task(scenario: Scenario, run: ScenarioRun | None = None) -> dict[str, Any]:
@@ -50,11 +49,6 @@ def scenario_task(scenario: Scenario, run: ScenarioRun | None = None) -> dict[st
         "initial_state": "N",
         "steps": steps,
     }
-
-
-def expected_states(task: dict[str, Any]) -> list[str]:
-    """The state each step of ``task`` should end in."""
-    return [step["expect"] for step in task["steps"]]
 
 
 def _step(index: int, move: Move, after: str) -> dict[str, Any]:
@@ -91,8 +85,3 @@ def _transitions_by_move(scenario: Scenario, run: ScenarioRun) -> list[tuple[int
         index = max(k for k in range(len(scenario.moves)) if starts[k] <= transition.start_s)
         found.append((index, transition))
     return found
-
-
-def is_stable(name: str) -> bool:
-    """Whether a state name is one a step may end in."""
-    return ContactState(name).is_stable
