@@ -26,6 +26,7 @@ SECTIONS = {
     "ft": ("dlod.drivers.ft_sensor.config", "FtConfig"),
     "camera": ("dlod.drivers.camera.config", "CameraConfig"),
     "control": ("dlod.control.safety", "ControlConfig"),
+    "vision": ("dlod.features.vision.config", "VisionConfig"),
 }
 """Section name -> (module, pydantic model); imported only when the section is read."""
 

@@ -265,6 +265,14 @@ class Cell:
         """Fx, Fy, Fz (N), Tx, Ty, Tz (N·m) on the wrist sensor now: noise-free, frame S."""
         return self._wrench
 
+    def write_reference(self, path: Path) -> None:
+        """Write the cell camera's view of the cell without the DLO (a PNG) to ``path``."""
+        import cv2
+
+        rendering = Renderer(cell_camera()).render(self._scene())
+        if not cv2.imwrite(str(path), rendering.reference_bgr):
+            raise OSError(f"cannot write {path}")
+
     def _scene(self) -> SceneSnapshot:
         with self._lock:
             return self.plant.scene()
@@ -406,6 +414,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     truth_out = args.truth.open("w") if args.truth else contextlib.nullcontext(None)
     with truth_out as truth_file, Cell(config, truth_file) as cell:
+        if args.reference is not None:
+            cell.write_reference(args.reference)
         for device, where in cell.endpoints.items():
             sys.stdout.write(f"{device}: {where}\n")
         sys.stdout.flush()
@@ -431,6 +441,12 @@ def _parser() -> argparse.ArgumentParser:
     pace.add_argument("--fast", action="store_true", help="simulated time, robot in lockstep")
     parser.add_argument("--faults", default="", help="fault spec, see fakes/faults.py")
     parser.add_argument("--truth", type=Path, help="also write the ground truth here (JSON lines)")
+    parser.add_argument(
+        "--reference",
+        type=Path,
+        metavar="PNG",
+        help="write the camera's view of the empty cell here (a vision reference image)",
+    )
     parser.add_argument("--seconds", type=float, help="stop after this much scenario time")
     parser.add_argument(
         "--yaw", action="store_true", help="give the plant a yaw joint: RSI's A turns the tool"

@@ -167,10 +167,16 @@ class _Drivers:
 
 
 def _vision_worker(config: Path) -> Any:  # noqa: ANN401 - a VisionWorker, imported lazily
+    """The camera's vision worker, as the ``[camera]`` and ``[vision]`` sections say."""
     from dlod.drivers.camera import CameraConfig
-    from dlod.features.vision import VisionWorker
+    from dlod.features.vision import VisionConfig, VisionWorker
 
-    return VisionWorker(load_section(config, "camera", CameraConfig))
+    camera = load_section(config, "camera", CameraConfig)
+    has_vision = "vision" in read_toml(config)
+    vision = load_section(config, "vision", VisionConfig) if has_vision else VisionConfig()
+    reference = vision.reference_image
+    image = None if reference is None else Path(config).parent / reference
+    return VisionWorker(camera, vision, mode=vision.mode, reference_image=image)
 
 
 def _forward_vision(vision: Any, stream: FeatureStream) -> Callable[[], Any]:  # noqa: ANN401

@@ -43,12 +43,17 @@ def cell_file(tmp_path: Path, rsi_port: int, can_port: int) -> Path:
 
 
 def fake_cell(
-    scenario: str, rsi_port: int, can_port: int, truth: Path, faults: str = ""
+    scenario: str,
+    rsi_port: int,
+    can_port: int,
+    truth: Path,
+    faults: str = "",
+    camera_args: tuple[str, ...] | list[str] = ("--camera-port", "-1"),
 ) -> Iterator[subprocess.Popen[str]]:
     command = [
         sys.executable, "-m", "fakes.cell", "--scenario", scenario,
         "--rsi", f"127.0.0.1:{rsi_port}", "--can", f"socketcand:127.0.0.1:{can_port}",
-        "--camera-port", "-1", "--truth", str(truth),
+        *camera_args, "--truth", str(truth),
     ]  # fmt: skip
     if faults:
         command += ["--faults", faults]
@@ -169,3 +174,27 @@ def test_sigterm_stops_the_robot_with_a_ramp_and_closes_the_recording(tmp_path, 
     assert all(v < 1.3 for v in speeds[cruise:])  # no jump on the way to standstill
     assert speeds[-1] < speeds[cruise]  # the ramp (500 mm/s² from 1 mm/s: within a tick)
     assert last > cruise
+
+
+def test_the_vision_worker_sees_the_fake_cells_camera_against_its_empty_cell(tmp_path, ports):
+    rsi, can = ports
+    camera = free_port()
+    config = cell_file(tmp_path, rsi, can)
+    config.write_text(config.read_text().replace("127.0.0.1:8081", f"127.0.0.1:{camera}"))
+    task = json.loads(EXAMPLE_TASK.read_text())
+    slope = {"k": 10, "eps_search": 4, "sigma_max": 2.0, "maxdev_max": 6, "dm_ratio_min": 0.5}
+    task["steps"][0].update(max_travel_mm=2, detect={"features": ["vision.p_v"], "slope": slope})
+    task["steps"][0]["detect"]["slope"]["dm_min"] = 0.02
+    task["cell"]["config"] = None
+    task_path = tmp_path / "seen.json"
+    task_path.write_text(json.dumps(task))
+    truth, record = tmp_path / "truth.jsonl", tmp_path / "run.mcap"
+    extra = ["--camera-port", str(camera), "--reference", str(tmp_path / "empty-cell.png")]
+    for _ in fake_cell("arch-onto-ceiling", rsi, can, truth, camera_args=extra):
+        done = dlod_run(task_path, config, record)
+    assert done.returncode in (0, 1), done.stdout + done.stderr  # ran to its end
+    samples = read_recording(record).of("/features/vision.p_v")
+    valid = [m for m in samples if m.data["valid"]]
+    span_s = samples[-1].data["stamp_s"] - samples[0].data["stamp_s"]
+    assert len(samples) == pytest.approx(span_s * 25, rel=0.2)  # every frame, 25 a second
+    assert len(valid) >= 0.8 * len(samples)  # one hose, found against the empty cell

@@ -3,6 +3,8 @@
 ::
 
     [vision]
+    mode = "difference"  # or "single_frame"
+    reference_image = "empty-cell.png"  # the cell without the DLO, relative to the cell file
     gripper_region_px = [60, 180, 130, 240]  # u_min, v_min, u_max, v_max: the gripped end
     spacing_px = 12  # Manhattan distance between base points
     max_width_px = 24  # the widest DLO the camera sees
@@ -13,7 +15,7 @@ Everything is in image pixels (u = column, v = row) and 8-bit grey levels. The d
 
 from __future__ import annotations
 
-from typing import Self
+from typing import Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -106,6 +108,16 @@ class VisionConfig(BaseModel):
     )
     reference_margin_px: int = Field(
         6, ge=0, le=100, description="pixels this close to the workpiece are not refreshed"
+    )
+    mode: Literal["difference", "single_frame"] = Field(
+        "difference",
+        description="difference: a stationary camera against reference_image; single_frame: "
+        "the background estimated from each frame (a hand camera, an uncluttered scene)",
+    )
+    reference_image: str | None = Field(
+        None,
+        description="the empty cell as the camera sees it (a PNG), relative to the cell file; "
+        "difference mode without one waits for a reference taken at run time",
     )
 
     @model_validator(mode="after")
