@@ -621,7 +621,7 @@ def step_detectors(detect: Detect, material: str) -> dict[str, list[Detector]]:
     """Fresh detectors for each feature a step watches, by stream name.
 
     The ``derived`` preset gives the F/T features the detectors of :data:`FT_DETECTION` for the
-    material (the settings :data:`~dlod.contact.ft_table.FT_TABLE` holds for); otherwise every
+    material (the settings :data:`~dlod.contact.ft_table.FT_TABLE` holds for); every other
     feature gets a slope-change and/or oscillation detector of the step's parameters.
 
     :raises ValueError: ``derived`` for a material without derived settings, or on a feature
@@ -632,13 +632,22 @@ def step_detectors(detect: Detect, material: str) -> dict[str, list[Detector]]:
             known = ", ".join(FT_DETECTION)
             raise ValueError(f"no derived F/T detection for a {material} (only {known})")
         derived = FT_DETECTION[material].detectors()
-        missing = [f for f in detect.features if f not in derived]
-        if missing:
-            raise ValueError(f"the derived detection watches {sorted(derived)}, not {missing}")
-        return {feature: derived[feature] for feature in detect.features}
+        others = [f for f in detect.features if f not in derived]
+        if others and detect.slope is None and detect.oscillation is None:
+            raise ValueError(
+                f"the derived detection watches {sorted(derived)}, not {others}: give slope or "
+                "oscillation parameters for them"
+            )
+        found = {f: derived[f] for f in detect.features if f in derived}
+        return found | _parameterised(detect, others)
+    return _parameterised(detect, detect.features)
+
+
+def _parameterised(detect: Detect, features: Sequence[str]) -> dict[str, list[Detector]]:
+    """A slope-change and/or oscillation detector of the step's parameters per feature."""
     config = detect.detector_config()
     found: dict[str, list[Detector]] = {}
-    for feature in detect.features:
+    for feature in features:
         detectors: list[Detector] = []
         if config.slope is not None:
             detectors.append(SlopeChangeDetector(config.slope))

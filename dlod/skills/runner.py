@@ -40,6 +40,7 @@ from dlod.skills.recognition import (
 )
 from dlod.skills.task import (
     AnyStep,
+    Detect,
     MoveUntil,
     Retreat,
     Rotate,
@@ -50,9 +51,11 @@ from dlod.skills.task import WaitStable as WaitStableStep
 
 TARE_TICKS = 120
 """Ticks the runner waits for the stream's tare (its 100 samples) before the first move."""
+FRAME_PERIOD_S = 0.04
+"""The camera's frame period (25 Hz): vision detectors step once a frame."""
 VISION_LATENCY_S = 1.5
-"""The vision detectors' longest change-to-event time (frames at 25 Hz): the recogniser waits
-this long for a vision group to close."""
+"""The vision detectors' longest change-to-event time when the step gives no slope parameters
+(an oscillation detector's, at most): the recogniser waits this long for a vision group."""
 
 TruthLookup = Callable[[float], str]
 """``truth(t_s)``: the ground-truth contacts at a time, when simulated."""
@@ -235,7 +238,8 @@ class TaskRunner:
                     self.stream.attach(feature, detector)
             config = RecognitionConfig(combine=detect.combine, pair_window_s=detect.window_s)
             second = isinstance(step, MoveUntil) and transition.source is ContactState.N
-            recognizer = Recognizer(self._sensors(features, second_contact=second), config=config)
+            sensors = self._sensors(features, second_contact=second, detect=detect)
+            recognizer = Recognizer(sensors, config=config)
         return GuardedMove(
             label,
             step.linear_move(),
@@ -254,16 +258,23 @@ class TaskRunner:
         now, start = self.loop.cell.sampler.offset, self._start
         return (now[0] - start[0], now[1] - start[1], now[2] - start[2], now[3] - start[3])
 
-    def _sensors(self, features: Sequence[str], *, second_contact: bool = False) -> list[Sensor]:
+    def _sensors(
+        self, features: Sequence[str], *, second_contact: bool = False, detect: Detect | None = None
+    ) -> list[Sensor]:
         """The sensors the features come from; with ``second_contact`` (a new contact while
-        one is kept) the F/T sensor reads the second-contact table."""
+        one is kept) the F/T sensor reads the second-contact table. The vision sensor's latency
+        is its slope detectors' k + eps_search + 1 frames (see FRAME_PERIOD_S)."""
         sensors = []
         if any(f.startswith("ft.") for f in features):
             detection = FT_DETECTION.get(self.material, FT_DETECTION["hose"])
             table = SECOND_CONTACT_TABLE if second_contact else FT_TABLE
             sensors.append(ft_sensor(detection, table))
         if any(f.startswith("vision.") for f in features):
-            sensors.append(vision_sensor(VISION_LATENCY_S))
+            slope = detect.slope if detect is not None else None
+            latency = VISION_LATENCY_S
+            if slope is not None and detect is not None and detect.oscillation is None:
+                latency = (slope.k + slope.eps_search + 1) * FRAME_PERIOD_S
+            sensors.append(vision_sensor(latency))
         return sensors
 
     def _result(

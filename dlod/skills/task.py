@@ -208,8 +208,10 @@ class Detect(_Model):
     preset: Literal["derived", "hose", "ruler"] | None = None
     """``derived``: the F/T detectors the F/T signature table was derived with, for the
     workpiece's material (``dlod.skills.recognition.FT_DETECTION``; on ``ft.M_abs`` and
-    ``ft.F_abs``): what state recognition from the wrist sensor expects. ``hose``, ``ruler``:
-    the paper's Figure 12 slope-change parameters (on |M| in N·m at 10 ms). Or ``slope``."""
+    ``ft.F_abs``): what state recognition from the wrist sensor expects; with ``slope`` or
+    ``oscillation`` as well, those serve the other features (``vision.*``, in their units).
+    ``hose``, ``ruler``: the paper's Figure 12 slope-change parameters (on |M| in N·m at 10 ms).
+    Or ``slope``."""
     slope: SlopeChangeParams | None = None
     """Explicit slope-change (L) parameters, in the unit of the features; instead of ``preset``."""
     oscillation: OscillationParams | None = None
@@ -219,13 +221,13 @@ class Detect(_Model):
 
     @model_validator(mode="after")
     def _detectors(self) -> Detect:
-        if self.preset is not None and self.slope is not None:
+        if self.preset in ("hose", "ruler") and self.slope is not None:
             raise ValueError("give preset or slope, not both")
         if self.preset is None and self.slope is None and self.oscillation is None:
             raise ValueError("no detector: give preset, slope or oscillation")
         if len(set(self.features)) != len(self.features):
             raise ValueError("a feature is listed twice")
-        if self.preset == "derived":
+        if self.preset == "derived" and self.slope is None and self.oscillation is None:
             return self  # by material, at run time (and in the static check)
         try:
             self.detector_config()
@@ -237,7 +239,7 @@ class Detect(_Model):
         """The detectors' parameters for each feature (preset or explicit, and the smoothing);
         for the ``derived`` preset see ``dlod.skills.recognition.step_detectors``."""
         slope = self.slope
-        if slope is None and self.preset in ("hose", "ruler"):
+        if slope is None and (self.preset == "hose" or self.preset == "ruler"):
             slope = load_detector_config(None, preset=self.preset, smoothing=self.smoothing).slope
         return DetectorConfig(slope, self.oscillation, self.smoothing)
 
