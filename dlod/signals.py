@@ -14,6 +14,7 @@ import signal
 from collections.abc import Callable, Iterator
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+EXIT_INTERRUPTED = 130  # the exit status of a command one of them ended (128 + SIGINT)
 
 
 @contextlib.contextmanager

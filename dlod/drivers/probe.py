@@ -21,12 +21,11 @@ from dataclasses import dataclass
 
 from dlod.drivers.stats import DeviceStats
 from dlod.errors import ConfigError
-from dlod.signals import on_signals
+from dlod.signals import EXIT_INTERRUPTED, on_signals  # Ctrl-C, SIGTERM: after the report
 
 REPORT_EVERY_S = 1.0
 EXIT_OK = 0
 EXIT_NOTHING_CAME = 1  # the device opened but sent nothing (or lost its link)
-EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM; the final report was printed
 
 Work = Callable[[float], Awaitable[bool]]
 """``work(until_s)``: wait for the device's next value until the monotonic time ``until_s``;

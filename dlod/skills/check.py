@@ -46,6 +46,7 @@ import os
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 from dlod.config import SECTIONS, read_toml, validate
 from dlod.contact import (
@@ -278,7 +279,7 @@ def implies(present: Alternative, required: Alternative) -> bool:
     """Whether every contact set that satisfies ``present`` satisfies ``required``."""
     if not required:
         return not present
-    return all(any(_covers(q, p) for p in present) for q in required)
+    return all(any(covers(q, p) for p in present) for q in required)
 
 
 def format_alternative(alternative: Alternative) -> str:
@@ -292,7 +293,7 @@ def _bounded(found: list[Alternative]) -> list[Alternative]:
     return found
 
 
-def _covers(general: ContactPattern, specific: ContactPattern) -> bool:
+def covers(general: ContactPattern, specific: ContactPattern) -> bool:
     """Whether every contact matching ``specific`` matches ``general``."""
     return (
         general.dlo is specific.dlo
@@ -312,6 +313,14 @@ def _patterns(expression: ContactExpression) -> Iterator[ContactPattern]:
     elif isinstance(expression, AllOf | AnyOf):
         for term in expression.terms:
             yield from _patterns(term)
+
+
+class _Limit(NamedTuple):
+    """A speed or travel to check: its value, unit and the name of its limits."""
+
+    amount: float
+    unit: str
+    key: str  # max_speed_mm_s, max_travel_mm: in the task's limits and in [control]
 
 
 @dataclass(frozen=True)
@@ -510,8 +519,8 @@ class _Checker:
                     )
 
     def _change(self, a: Alternative, e: Alternative) -> _Change:
-        new = tuple(sorted((q for q in e if not any(_covers(q, p) for p in a)), key=str))
-        gone = [p for p in a if not any(_covers(q, p) for q in e)]
+        new = tuple(sorted((q for q in e if not any(covers(q, p) for p in a)), key=str))
+        gone = [p for p in a if not any(covers(q, p) for q in e)]
         problems = [
             f"{p} cannot go to N in one transition"
             for p in sorted(a, key=str)
@@ -567,48 +576,60 @@ class _Checker:
     def _speed(
         self, label: str, at: Pointer, speed: float, direction: tuple[float, float, float]
     ) -> None:
-        own = self.task.limits.max_speed_mm_s if self.task.limits else None
-        if own is not None and speed > own:
-            self._error(at, f"{label}: {speed:g} mm/s is above limits/max_speed_mm_s {own:g}")
         cell = self.cell
-        control = cell.control if cell is not None else None
-        if control is not None and speed > control.max_speed_mm_s:
-            self._error(
-                at,
-                f"{label}: {speed:g} mm/s is above the cell's [control] max_speed_mm_s "
-                f"{control.max_speed_mm_s:g}",
-            )
-        if cell is not None and cell.max_speed_mm_s is not None:
-            axis, part = _largest(direction, speed)
-            if part > cell.max_speed_mm_s:
-                self._error(
-                    at,
-                    f"{label}: {speed:g} mm/s is {part:.4g} mm/s along {axis}, above the cell's "
-                    f"{cell.max_speed_mm_s:.4g} mm/s per axis ({cell.source}: max_step_mm per "
-                    "cycle_ms)",
-                )
+        self._within(
+            label,
+            at,
+            _Limit(speed, "mm/s", "max_speed_mm_s"),
+            cell.max_speed_mm_s if cell is not None else None,
+            "max_step_mm per cycle_ms",
+            direction,
+        )
 
     def _travel(
         self, label: str, at: Pointer, travel: float, direction: tuple[float, float, float]
     ) -> None:
-        own = self.task.limits.max_travel_mm if self.task.limits else None
-        if own is not None and travel > own:
-            self._error(at, f"{label}: {travel:g} mm is above limits/max_travel_mm {own:g}")
+        cell = self.cell
+        self._within(
+            label,
+            at,
+            _Limit(travel, "mm", "max_travel_mm"),
+            cell.max_total_mm if cell is not None else None,
+            "max_total_mm",
+            direction,
+        )
+
+    def _within(
+        self,
+        label: str,
+        at: Pointer,
+        value: _Limit,
+        per_axis: float | None,
+        per_axis_key: str,
+        direction: tuple[float, float, float],
+    ) -> None:
+        """A speed or travel against the task's limit, the cell's [control] limit of the same
+        name, and the cell's RSI limit per axis (its component along each axis)."""
+        amount, unit, key = value
+        own = getattr(self.task.limits, key) if self.task.limits else None
+        if own is not None and amount > own:
+            self._error(at, f"{label}: {amount:g} {unit} is above limits/{key} {own:g}")
         cell = self.cell
         control = cell.control if cell is not None else None
-        if control is not None and travel > control.max_travel_mm:
+        if control is not None and amount > getattr(control, key):
             self._error(
                 at,
-                f"{label}: {travel:g} mm is above the cell's [control] max_travel_mm "
-                f"{control.max_travel_mm:g}",
+                f"{label}: {amount:g} {unit} is above the cell's [control] {key} "
+                f"{getattr(control, key):g}",
             )
-        if cell is not None and cell.max_total_mm is not None:
-            axis, part = _largest(direction, travel)
-            if part > cell.max_total_mm:
+        if cell is not None and per_axis is not None:
+            axis, part = _largest(direction, amount)
+            if part > per_axis:
+                per = " per axis" if unit == "mm/s" else ""
                 self._error(
                     at,
-                    f"{label}: {travel:g} mm is {part:.4g} mm along {axis}, above the cell's "
-                    f"{cell.max_total_mm:g} mm ({cell.source}: max_total_mm)",
+                    f"{label}: {amount:g} {unit} is {part:.4g} {unit} along {axis}, above the "
+                    f"cell's {per_axis:.4g} {unit}{per} ({cell.source}: {per_axis_key})",
                 )
 
     def _detection(

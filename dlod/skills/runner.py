@@ -27,7 +27,7 @@ from dlod.control.loop import ControlLoop, Outcome
 from dlod.control.trajectory import YawMove
 from dlod.errors import SafetyLimitError
 from dlod.features.stream import FeatureStream
-from dlod.skills.check import alternatives, implies, one_transition
+from dlod.skills.check import alternatives, covers, one_transition
 from dlod.skills.primitives import Evidence, GuardedMove, Transition, Turn, WaitStable
 from dlod.skills.recognition import (
     FT_DETECTION,
@@ -133,8 +133,8 @@ def step_transition(start: ContactExpression, end: ContactExpression) -> Transit
     sources: set[ContactState] = set()
     targets: set[ContactState] = set()
     for e in alternatives(end):
-        new = [q for q in e if not any(implies(frozenset({p}), frozenset({q})) for p in a)]
-        gone = [p for p in a if not any(implies(frozenset({p}), frozenset({q})) for q in e)]
+        new = [q for q in e if not any(covers(q, p) for p in a)]
+        gone = [p for p in a if not any(covers(q, p) for q in e)]
         if not e and a:
             sources.update(_state(p) for p in a)
             targets.add(ContactState.N)

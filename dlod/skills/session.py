@@ -37,13 +37,13 @@ from dlod.record.loop import TickRecorder
 from dlod.record.messages import detectors_metadata
 from dlod.record.schema import DETECTORS_METADATA, LogLevel
 from dlod.record.writer import Recorder
-from dlod.signals import on_signals
+from dlod.signals import EXIT_INTERRUPTED, on_signals
 from dlod.skills.check import check_file
 from dlod.skills.progress import Progress
 from dlod.skills.runner import StepResult, TaskReport, TaskRunner
 from dlod.skills.task import TaskFile, step_label
 
-EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILED = 0, 1  # 2 (invalid input) is the CLI's; 130 is dlod.signals'
 LINK_UP_TIMEOUT_S = 10.0
 """How long ``dlod run --config`` waits for the robot's first packet."""
 

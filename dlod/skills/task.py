@@ -244,10 +244,10 @@ class Detect(_Model):
         return DetectorConfig(slope, self.oscillation, self.smoothing)
 
 
-class EstablishContact(_Model):
-    """A guarded linear move from N (or any stable state) until one new contact: E."""
+class _GuardedMove(_Model):
+    """The fields of a guarded linear move until a transition to E (establish_contact,
+    move_until)."""
 
-    skill: Literal["establish_contact"]
     name: StepName | None = None
     """For reports and the log; unique within the task."""
     direction: Direction
@@ -261,7 +261,7 @@ class EstablishContact(_Model):
     reached by then)."""
     detect: Detect
     expect: ContactExpr
-    """The final state E, e.g. ``E/E1``."""
+    """The final state E, e.g. ``E/E1`` or ``E/E1 & (E/E2 | E/E3)``."""
     timeout_s: Seconds | None = None
     """s: the step fails after this; None: the runner bounds it by the move's duration."""
 
@@ -275,36 +275,18 @@ class EstablishContact(_Model):
         )
 
 
-class MoveUntil(_Model):
+class EstablishContact(_GuardedMove):
+    """A guarded linear move from N (or any stable state) until one new contact: E."""
+
+    skill: Literal["establish_contact"]
+
+
+class MoveUntil(_GuardedMove):
     """A guarded linear move that keeps a contact set until a transition to E."""
 
     skill: Literal["move_until"]
-    name: StepName | None = None
-    """For reports and the log; unique within the task."""
     keep: ContactExpr
     """Must hold throughout the move (and in A and E), e.g. ``E/E1``; losing it fails the step."""
-    direction: Direction
-    """Unit vector, base frame."""
-    speed_mm_s: SpeedMmS
-    """mm/s: cruise speed along ``direction``."""
-    accel_mm_s2: AccelMmS2 = DEFAULT_ACCEL_MM_S2
-    """mm/s²: acceleration at the start and braking at the planned end."""
-    max_travel_mm: TravelMm
-    """mm along ``direction``: the move ends here at the latest."""
-    detect: Detect
-    expect: ContactExpr
-    """The final state E, e.g. ``E/E1 & (E/E2 | E/E3)``."""
-    timeout_s: Seconds | None = None
-    """s: the step fails after this; None: the runner bounds it by the move's duration."""
-
-    def linear_move(self) -> LinearMove:
-        """The guarded move (direction, speed, acceleration, travel)."""
-        return LinearMove(
-            direction=self.direction,
-            speed_mm_s=self.speed_mm_s,
-            accel_mm_s2=self.accel_mm_s2,
-            max_travel_mm=self.max_travel_mm,
-        )
 
 
 class Rotate(_Model):
