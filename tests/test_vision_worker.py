@@ -185,6 +185,27 @@ async def test_a_reference_image_file(renderer, tmp_path, no_leaks, no_children)
         VisionWorker(camera("http://127.0.0.1:1/x"), reference_image=tmp_path / "none.png")
 
 
+async def test_frames_come_as_jpeg_with_their_samples_when_asked(renderer, no_leaks, no_children):
+    stage = Stage(empty=False)
+    config = VisionConfig(gripper_region_px=GRIPPER_PX)
+    with served(renderer, stage) as server:
+        source = camera(server.url)
+        async with VisionWorker(source, config, mode="single_frame") as plain:
+            without = await plain.next_sample(timeout_s=2.0)
+        async with VisionWorker(source, config, frame_jpeg_quality=85) as vision:
+            samples = [await vision.next_sample(timeout_s=2.0) for _ in range(5)]
+            stats = vision.stats()
+    assert without.jpeg is None
+    assert stats.frames_unsent == 0
+    for sample in samples:
+        assert sample.jpeg is not None
+        image = cv2.imdecode(np.frombuffer(sample.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        assert image.shape == (480, 640, 3)
+        assert 5_000 < len(sample.jpeg) < 200_000
+    with pytest.raises(ConfigError, match="not 1-100"):
+        VisionWorker(source, frame_jpeg_quality=0)
+
+
 async def every_sample(vision: VisionWorker) -> None:
     while True:
         await vision.next_sample(timeout_s=2.0)

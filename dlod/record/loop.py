@@ -8,10 +8,10 @@
 
 Per tick: every new sample of the watched features, the internals of their detectors, the
 events, the robot's commanded offset and the correction of the tick, the newest tared wrench,
-a new camera frame when the cell offers frames (the simulated camera; JPEG-encoded in the
-recorder's child), and (simulated) the ground truth when it changes. A step's end, a recognised
-state and a fault go to ``/state`` and ``/log``. Everything is put on the recorder's queue;
-nothing here waits.
+a new camera frame when the cell offers frames (the simulated camera's images, JPEG-encoded
+in the recorder's child; the vision worker's JPEG as it sent it), and (simulated) the ground
+truth when it changes. A step's end, a recognised state and a fault go to ``/state`` and
+``/log``. Everything is put on the recorder's queue; nothing here waits.
 """
 
 from __future__ import annotations
@@ -49,8 +49,8 @@ from dlod.record.writer import Recorder
 TruthNow = Callable[[float], tuple[str, Sequence[str]]]
 """``truth(t_s) -> (state, contacts)`` of the simulation."""
 WrenchNow = Callable[[], Sequence[float] | None]
-FrameNow = Callable[[], tuple[float, NDArray[np.uint8]] | None]
-"""``frame() -> (capture stamp, BGR image)`` of the newest camera frame, or None."""
+FrameNow = Callable[[], tuple[float, NDArray[np.uint8] | bytes] | None]
+"""``frame() -> (capture stamp, BGR image or JPEG)`` of the newest camera frame, or None."""
 
 
 class TickRecorder:
@@ -92,7 +92,11 @@ class TickRecorder:
         newest = self._frame() if self._frame is not None else None
         if newest is not None and newest[0] > self._frame_t:
             self._frame_t = newest[0]
-            self.recorder.record_image(newest[0], newest[1])  # JPEG-encoded in the child
+            stamp_s, image = newest
+            if isinstance(image, bytes):  # JPEG already (the vision worker's)
+                self.recorder.record_frame(stamp_s, image)
+            else:
+                self.recorder.record_image(stamp_s, image)  # JPEG-encoded in the child
         if self._truth is not None:
             state, contacts = self._truth(now)
             key = (state, tuple(sorted(contacts)))

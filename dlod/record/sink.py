@@ -252,13 +252,9 @@ class _Sink:
 
 def _jpeg(image: Any, quality: int) -> bytes | None:  # noqa: ANN401 (a numpy array)
     """The image as JPEG; OpenCV is imported on the first one."""
-    import cv2
+    from dlod.drivers.camera.codec import encode_jpeg
 
-    try:
-        ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
-    except cv2.error:
-        return None
-    return bytes(data) if ok else None
+    return encode_jpeg(image, quality)
 
 
 def _encode(message: Mapping[str, Any]) -> bytes:

@@ -26,6 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TextIO
 
+import numpy as np
+from numpy.typing import NDArray
+
 from dlod.config import load_section, read_toml
 from dlod.control.clock import Clock, SimulatedClock, WallClock
 from dlod.control.loop import CellIO, ControlLoop
@@ -46,6 +49,8 @@ from dlod.skills.task import TaskFile, step_label
 EXIT_OK, EXIT_FAILED = 0, 1  # 2 (invalid input) is the CLI's; 130 is dlod.signals'
 LINK_UP_TIMEOUT_S = 10.0
 """How long ``dlod run --config`` waits for the robot's first packet."""
+FRAME_JPEG_QUALITY = 85
+"""The recorded camera frames' JPEG quality (about 50 kB a 640 x 480 frame, 1.2 MB/s at 25 Hz)."""
 
 
 class Session(Protocol):
@@ -62,6 +67,10 @@ class Session(Protocol):
 
     def truth_contacts(self, t_s: float) -> tuple[str, Sequence[str]]:
         """The simulated state and its named contacts (for the recording)."""
+        ...
+
+    def frame(self) -> tuple[float, NDArray[np.uint8] | bytes] | None:
+        """The newest camera frame (capture stamp, BGR image or JPEG) to record, or None."""
         ...
 
 
@@ -98,6 +107,9 @@ class SimSession:
             control.period_s, start_s=self.sim.now_s(), on_advance=self.sim.advance_to
         )
 
+    def frame(self) -> tuple[float, NDArray[np.uint8]] | None:
+        return self.sim.frame()
+
     def truth(self, t_s: float) -> str:
         """The simulated contacts, ``E/groove.E1 & E/groove.E3``, or ``N``."""
         _, contacts = self.truth_contacts(t_s)
@@ -129,9 +141,10 @@ class DriverCell:
 
 @contextlib.asynccontextmanager
 async def driver_session(
-    config: Path, control: ControlConfig, task: TaskFile
+    config: Path, control: ControlConfig, task: TaskFile, *, frames: bool = False
 ) -> AsyncIterator[Session]:
-    """Open the cell's drivers (robot, F/T, vision when the task uses it) until the end."""
+    """Open the cell's drivers (robot, F/T, vision when the task uses it) until the end;
+    ``frames``: the vision worker also sends its frames as JPEG (to record them)."""
     from dlod.drivers.ft_sensor import FtConfig, FtDriver
     from dlod.drivers.kuka_rsi import RsiConfig, RsiEndpoint
 
@@ -147,17 +160,22 @@ async def driver_session(
         ft.add_callback(stream.push_ft)
         vision = None
         if any(f.startswith("vision.") for f in _features(task)):
-            vision = await stack.enter_async_context(_vision_worker(config))
+            vision = await stack.enter_async_context(_vision_worker(config, frames))
             stack.push_async_callback(_forward_vision(vision, stream))
-        session = _Drivers(DriverCell(endpoint, ft, vision), WallClock(control.period_s), stream)
-        session.devices = ("robot", "ft", "camera") if vision is not None else ("robot", "ft")
-        yield session
+        cell = DriverCell(endpoint, ft, vision)
+        yield _Drivers(cell, WallClock(control.period_s), stream, vision)
 
 
 class _Drivers:
-    def __init__(self, cell: CellIO, clock: Clock, stream: FeatureStream) -> None:
-        self.cell, self.clock, self.stream = cell, clock, stream
-        self.devices: tuple[str, ...] = ("robot", "ft")
+    def __init__(
+        self,
+        cell: CellIO,
+        clock: Clock,
+        stream: FeatureStream,
+        vision: Any | None,  # noqa: ANN401
+    ) -> None:
+        self.cell, self.clock, self.stream, self._vision = cell, clock, stream, vision
+        self.devices: tuple[str, ...] = ("robot", "ft") + (("camera",) if vision else ())
 
     def truth(self, t_s: float) -> str | None:
         return None
@@ -165,8 +183,12 @@ class _Drivers:
     def truth_contacts(self, t_s: float) -> tuple[str, Sequence[str]]:
         return ("", ())
 
+    def frame(self) -> tuple[float, bytes] | None:
+        sample = None if self._vision is None else self._vision.latest
+        return None if sample is None or sample.jpeg is None else (sample.capture_s, sample.jpeg)
 
-def _vision_worker(config: Path) -> Any:  # noqa: ANN401 - a VisionWorker, imported lazily
+
+def _vision_worker(config: Path, frames: bool) -> Any:  # noqa: ANN401 - a VisionWorker, lazily
     """The camera's vision worker, as the ``[camera]`` and ``[vision]`` sections say."""
     from dlod.drivers.camera import CameraConfig
     from dlod.features.vision import VisionConfig, VisionWorker
@@ -176,7 +198,10 @@ def _vision_worker(config: Path) -> Any:  # noqa: ANN401 - a VisionWorker, impor
     vision = load_section(config, "vision", VisionConfig) if has_vision else VisionConfig()
     reference = vision.reference_image
     image = None if reference is None else Path(config).parent / reference
-    return VisionWorker(camera, vision, mode=vision.mode, reference_image=image)
+    quality = FRAME_JPEG_QUALITY if frames else None
+    return VisionWorker(
+        camera, vision, mode=vision.mode, reference_image=image, frame_jpeg_quality=quality
+    )
 
 
 def _forward_vision(vision: Any, stream: FeatureStream) -> Callable[[], Any]:  # noqa: ANN401
@@ -245,7 +270,7 @@ async def _session(
         return
     if config is None:
         raise ConfigError(None, "give --config CELL.toml (or --sim)", key="config")
-    async with driver_session(config, control, task) as session:
+    async with driver_session(config, control, task, frames=options.record is not None) as session:
         yield session
 
 
@@ -318,7 +343,7 @@ async def _recording(
             features=features,
             wrench=session.cell.wrench,
             truth=session.truth_contacts if simulated else None,
-            frame=session.sim.frame if isinstance(session, SimSession) else None,
+            frame=session.frame,
         )
         loop.add_listener(ticks)
         yield ticks

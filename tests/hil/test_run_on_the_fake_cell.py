@@ -4,6 +4,7 @@ processes. The fake cell's ground truth (``--truth``) confirms what the run reco
 
 from __future__ import annotations
 
+import base64
 import itertools
 import json
 import os
@@ -15,10 +16,12 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
 from dlod.record.reader import read_recording
-from dlod.record.schema import LOG, POSE, STATE
+from dlod.record.schema import CAMERA, LOG, POSE, STATE
 
 ROOT = Path(__file__).parents[2]
 EXAMPLE_TASK = ROOT / "examples" / "tasks" / "establish_contact.json"
@@ -193,8 +196,14 @@ def test_the_vision_worker_sees_the_fake_cells_camera_against_its_empty_cell(tmp
     for _ in fake_cell("arch-onto-ceiling", rsi, can, truth, camera_args=extra):
         done = dlod_run(task_path, config, record)
     assert done.returncode in (0, 1), done.stdout + done.stderr  # ran to its end
-    samples = read_recording(record).of("/features/vision.p_v")
+    recording = read_recording(record)
+    samples = recording.of("/features/vision.p_v")
     valid = [m for m in samples if m.data["valid"]]
     span_s = samples[-1].data["stamp_s"] - samples[0].data["stamp_s"]
     assert len(samples) == pytest.approx(span_s * 25, rel=0.2)  # every frame, 25 a second
     assert len(valid) >= 0.8 * len(samples)  # one hose, found against the empty cell
+    frames = recording.of(CAMERA)  # the worker's JPEG, recorded by the control process
+    assert len(frames) >= 0.9 * len(samples)
+    assert {m.log_time_ns for m in frames} <= {m.log_time_ns for m in samples}  # capture stamps
+    image = cv2.imdecode(np.frombuffer(base64.b64decode(frames[-1].data["data"]), np.uint8), 1)
+    assert image.shape == (480, 640, 3)

@@ -1,7 +1,8 @@
 """Pure conversions for the camera: source specs, V4L2 fourcc codes, backend names.
 
-No I/O here: text and numbers in, typed values out (and back), tested with tables. There is
-no JPEG step of ours: OpenCV's FFmpeg or V4L2 backend decodes MJPEG inside the capture.
+No I/O here: text and numbers in, typed values out (and back), tested with tables. Frames are
+decoded by OpenCV's FFmpeg or V4L2 backend inside the capture; the one JPEG step of ours is
+:func:`encode_jpeg`, for recordings.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import re
 from dataclasses import dataclass
 
 import cv2
+import numpy as np
+from numpy.typing import NDArray
 
 _DEVICE_PATH = re.compile(r"/dev/video\d+|/dev/v4l/.+")
 _URL = re.compile(r"[a-zA-Z][a-zA-Z0-9+.-]*://.+")
@@ -83,3 +86,12 @@ def backend_id(name: str, kind: SourceKind) -> int:
     if name == "auto":
         return cv2.CAP_V4L2 if kind is SourceKind.DEVICE else cv2.CAP_FFMPEG
     return BACKENDS[name]
+
+
+def encode_jpeg(image: NDArray[np.uint8], quality: int) -> bytes | None:
+    """A BGR or grey image as JPEG of ``quality`` (1-100); None if OpenCV cannot encode it."""
+    try:
+        ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    except cv2.error:
+        return None
+    return data.tobytes() if ok else None

@@ -47,6 +47,7 @@ import numpy as np
 
 from dlod.drivers.base import Device, DeviceEvent
 from dlod.drivers.camera import Camera, CameraConfig
+from dlod.drivers.camera.codec import encode_jpeg
 from dlod.drivers.stats import DeviceStats, LatencyStats, RateMeter
 from dlod.errors import ConfigError, DeviceError, DeviceTimeoutError, LinkLostError
 from dlod.features.vision.config import VisionConfig
@@ -60,8 +61,11 @@ SPAWN_TIMEOUT_S = 20.0  # a fresh interpreter importing numpy, OpenCV and pydant
 STOP_GRACE_S = 3.0  # beyond the camera's read timeout, for the child to close it and exit
 KILL_GRACE_S = 1.0  # after terminate(), before kill()
 EXIT_STATUS_WAIT_S = 0.5  # the sentinel fires as the child's fds close, a moment before its end
-LOCK_TIMEOUT_S = 0.05  # the child holds the slot's lock for one copy of a few kilobytes
+LOCK_TIMEOUT_S = 0.05  # the child holds the slot's lock for one copy of at most a megabyte
 SLOT_OVERHEAD = 64 * 1024  # pickled sample beyond its arrays (strings, field names)
+MAX_FRAME_JPEG_BYTES = 1 << 20
+"""A frame's JPEG fits the slot up to this size (640 x 480 at quality 85 is 30-80 kB); a larger
+one is sent without it, and counted in ``frames_unsent``."""
 _HEADER = struct.Struct("<QI")  # slot: sequence number (1, 2, ...; 0 = empty), payload length
 
 Mode = Literal["difference", "single_frame"]
@@ -75,6 +79,7 @@ class VisionSample:
     capture_s: float  # time.monotonic() when the frame was grabbed
     done_s: float  # time.monotonic() when its features were ready
     features: VisionFeatures
+    jpeg: bytes | None = None  # the frame itself, when the worker sends frames (for recording)
 
     def age_s(self, now_s: float | None = None) -> float:
         """How old the frame is."""
@@ -104,6 +109,7 @@ class VisionWorkerStats(DeviceStats):
 
     dropped: int  # written by the child but overwritten before the control process read them
     valid: int  # received samples whose features were valid
+    frames_unsent: int  # samples without their frame's JPEG although frames were asked for
     alive: bool
     exit_code: int | None
     last_error: str | None
@@ -118,6 +124,7 @@ class _Spec:
     vision: VisionConfig
     mode: Mode
     reference_image: str | None
+    jpeg_quality: int | None
 
 
 class _Slot:
@@ -161,6 +168,9 @@ class VisionWorker(Device[VisionSample]):
         ``reference_image`` or :meth:`take_reference`; samples are ``NO_REFERENCE`` until
         there is one) or ``single_frame`` (the hand camera).
     :param reference_image: an image file of the cell without the workpiece.
+    :param frame_jpeg_quality: also send each frame, as JPEG of this quality (1-100) encoded in
+        the child, with its sample (``VisionSample.jpeg``, for the recording); None: features
+        only.
     :param name: the device name in errors, logs and the process name.
     """
 
@@ -171,10 +181,13 @@ class VisionWorker(Device[VisionSample]):
         *,
         mode: Mode = "difference",
         reference_image: str | Path | None = None,
+        frame_jpeg_quality: int | None = None,
         name: str = "vision",
     ) -> None:
         if reference_image is not None and not Path(reference_image).is_file():
             raise ConfigError(None, f"no such image: {reference_image}", key="reference_image")
+        if frame_jpeg_quality is not None and not 1 <= frame_jpeg_quality <= 100:
+            raise ConfigError(None, f"{frame_jpeg_quality} is not 1-100", key="frame_jpeg_quality")
         super().__init__(name, _logger)
         self.config = config or VisionConfig()
         self._spec = _Spec(
@@ -183,6 +196,7 @@ class VisionWorker(Device[VisionSample]):
             self.config,
             mode,
             None if reference_image is None else str(reference_image),
+            frame_jpeg_quality,
         )
         self._context = multiprocessing.get_context("spawn")
         self._process: SpawnProcess | None = None
@@ -195,7 +209,7 @@ class VisionWorker(Device[VisionSample]):
         self._latest: VisionSample | None = None
         self._sequence = 0  # of the newest sample read
         self._taken = 0  # sequence of the newest sample next_sample returned
-        self._counts = {"dropped": 0, "valid": 0}
+        self._counts = {"dropped": 0, "valid": 0, "frames_unsent": 0}
         self._rate = RateMeter()
         self._interval = LatencyStats(capacity=1000)
         self._latency = LatencyStats(capacity=1000)
@@ -219,6 +233,8 @@ class VisionWorker(Device[VisionSample]):
         notify, child_notify = self._context.Pipe(duplex=False)
         self._control, self._notify = control, notify
         size = SLOT_OVERHEAD + 64 * self.config.max_base_points
+        if self._spec.jpeg_quality is not None:
+            size += MAX_FRAME_JPEG_BYTES
         self._slot = _Slot(self._context, size)
         self._process = self._context.Process(
             target=_child_main,
@@ -433,6 +449,8 @@ class VisionWorker(Device[VisionSample]):
         self._rate.tick(now_s)
         self._counts["dropped"] += sequence - self._sequence - 1
         self._counts["valid"] += sample.features.valid
+        if self._spec.jpeg_quality is not None and sample.jpeg is None:
+            self._counts["frames_unsent"] += 1
         self._sequence, self._latest = sequence, sample
         self._wake.set()
 
@@ -527,14 +545,24 @@ async def _serve(spec: _Spec, slot: _Slot, control: Connection, notify_fd: int) 
                     wanted["reference"] = False
                     control.send(("reference", frame.index))
                 features = pipeline.process(frame.image)
+                done_s = time.monotonic()
+                jpeg = _frame_jpeg(frame.image, spec.jpeg_quality)  # after done_s: 2-4 ms
                 sequence += 1
-                sample = VisionSample(frame.index, frame.capture_s, time.monotonic(), features)
+                sample = VisionSample(frame.index, frame.capture_s, done_s, features, jpeg)
                 slot.write(sequence, pickle.dumps(sample, protocol=pickle.HIGHEST_PROTOCOL))
                 with contextlib.suppress(BlockingIOError):
                     os.write(notify_fd, b"\x01")
             control.send(("ended", f"the recording {spec.camera.source} ended"))
         except asyncio.CancelledError:
             return  # told to stop: the camera closes on the way out
+
+
+def _frame_jpeg(image: Image, quality: int | None) -> bytes | None:
+    """The frame as JPEG for the sample, if frames are wanted and it fits the slot."""
+    if quality is None:
+        return None
+    data = encode_jpeg(image, quality)
+    return data if data is not None and len(data) <= MAX_FRAME_JPEG_BYTES else None
 
 
 def _read_image(path: str) -> Image:
