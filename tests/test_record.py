@@ -47,6 +47,7 @@ from dlod.record.messages import (
 from dlod.record.reader import read_recording
 from dlod.record.schema import LogLevel
 from dlod.record.writer import Recorder, RecorderConfig
+from tests.foxglove import check_foxglove_schema, validator
 
 ROOT = Path(__file__).resolve().parent.parent
 POSE = (600.0, 0.0, 320.0, 180.0, 0.0, 180.0)
@@ -98,43 +99,6 @@ def every_channel() -> list[tuple[str, float, dict[str, Any]]]:
     ]
 
 
-JSON_TYPES: dict[str, type | tuple[type, ...]] = {
-    "object": dict,
-    "array": list,
-    "string": str,
-    "integer": int,
-    "number": (int, float),
-    "null": type(None),
-}
-
-
-def of_type(value: Any, kind: str) -> bool:
-    if kind == "boolean" or isinstance(value, bool):
-        return kind == "boolean" and isinstance(value, bool)
-    return isinstance(value, JSON_TYPES[kind])
-
-
-def conforms(value: Any, rule: dict[str, Any]) -> bool:
-    """A small JSON Schema check: type, properties, required, anyOf, items, enum."""
-    if "anyOf" in rule:
-        return any(conforms(value, option) for option in rule["anyOf"])
-    if "enum" in rule and value not in rule["enum"]:
-        return False
-    kinds = rule.get("type")
-    if kinds is not None and not any(
-        of_type(value, kind) for kind in ([kinds] if isinstance(kinds, str) else kinds)
-    ):
-        return False
-    if isinstance(value, dict) and "properties" in rule:
-        properties = rule["properties"]
-        if set(value) - set(properties) or set(rule.get("required", ())) - set(value):
-            return False
-        return all(conforms(item, properties[key]) for key, item in value.items())
-    if isinstance(value, list) and "items" in rule:
-        return all(conforms(item, rule["items"]) for item in value)
-    return True
-
-
 async def test_every_channel_round_trips(tmp_path, no_leaks):
     path = tmp_path / "all.mcap"
     image = jpeg()
@@ -171,7 +135,9 @@ async def test_every_channel_round_trips(tmp_path, no_leaks):
         stamp_s, payload = expected[topic]
         data = json.loads(record.data)
         assert record.log_time == round(stamp_s * 1e9) + offset
-        assert conforms(data, json.loads(found_schema.data)), (topic, data)
+        validator(found_schema.data).validate(data)
+        if found_schema.name.startswith("foxglove."):
+            check_foxglove_schema(found_schema.name, json.loads(found_schema.data))
         if spec.stamp is schema.Stamp.STAMP_S:
             assert data == json.loads(json.dumps({"stamp_s": stamp_s, **payload}))
         else:

@@ -14,6 +14,7 @@ import pytest
 from dlod.cli import main
 from dlod.record.reader import read_recording
 from dlod.record.schema import EVENTS, STATE, TRUTH, feature_topic
+from tests.foxglove import validate_recording
 
 ROOT = Path(__file__).parents[1]
 RETREAT = ROOT / "examples" / "tasks" / "retreat.json"
@@ -123,6 +124,9 @@ def test_a_run_watching_vision_records_the_frames_as_jpeg(tmp_path, capsys):
     assert recording.topics["/camera/jpeg"].schema_name == "foxglove.CompressedImage"
     samples = len(recording.of(feature_topic("vision.p_v")))
     assert abs(len(frames) - samples) <= 1  # a frame per sample (and the one at t = 0)
+    counts = validate_recording(record)  # as Foxglove reads it
+    assert counts["/camera/jpeg"] == len(frames)
+    assert counts["/log"] >= 1
     image = cv2.imdecode(np.frombuffer(base64.b64decode(frames[0].data["data"]), np.uint8), 1)
     assert image is not None
     assert image.shape == (480, 640, 3)

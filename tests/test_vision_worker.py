@@ -200,6 +200,7 @@ async def test_frames_come_as_jpeg_with_their_samples_when_asked(renderer, no_le
     for sample in samples:
         assert sample.jpeg is not None
         image = cv2.imdecode(np.frombuffer(sample.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        assert image is not None
         assert image.shape == (480, 640, 3)
         assert 5_000 < len(sample.jpeg) < 200_000
     with pytest.raises(ConfigError, match="not 1-100"):

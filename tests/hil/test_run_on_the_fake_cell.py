@@ -206,4 +206,5 @@ def test_the_vision_worker_sees_the_fake_cells_camera_against_its_empty_cell(tmp
     assert len(frames) >= 0.9 * len(samples)
     assert {m.log_time_ns for m in frames} <= {m.log_time_ns for m in samples}  # capture stamps
     image = cv2.imdecode(np.frombuffer(base64.b64decode(frames[-1].data["data"]), np.uint8), 1)
+    assert image is not None
     assert image.shape == (480, 640, 3)
