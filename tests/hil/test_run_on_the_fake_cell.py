@@ -22,6 +22,7 @@ import pytest
 
 from dlod.record.reader import read_recording
 from dlod.record.schema import CAMERA, LOG, POSE, STATE
+from tests.foxglove import validate_recording
 
 ROOT = Path(__file__).parents[2]
 EXAMPLE_TASK = ROOT / "examples" / "tasks" / "establish_contact.json"
@@ -208,3 +209,4 @@ def test_the_vision_worker_sees_the_fake_cells_camera_against_its_empty_cell(tmp
     image = cv2.imdecode(np.frombuffer(base64.b64decode(frames[-1].data["data"]), np.uint8), 1)
     assert image is not None
     assert image.shape == (480, 640, 3)
+    assert validate_recording(record)[CAMERA] == len(frames)  # as Foxglove reads it
