@@ -53,6 +53,8 @@ def _parser(*, with_probes: bool) -> argparse.ArgumentParser:
     _add_replay(commands)
     _add_run(commands)
     _add_demo(commands)
+    _add_serve(commands)
+    _add_ctl(commands)
     _add_probe(commands, with_probes)
     return parser
 
@@ -223,6 +225,81 @@ def _run_reporting(call: Callable[[], int], command: str) -> int:
     except DeviceError as error:
         sys.stderr.write(f"dlod {command}: error: {error}\n")
         return 1
+
+
+def _add_serve(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    serve = commands.add_parser(
+        "serve",
+        help="the daemon: the cell's drivers open, tasks submitted with dlod ctl",
+        description=(
+            "Open the cell's drivers, listen on the control socket and run each task submitted "
+            "with dlod ctl on the 100 Hz control loop, recording every run; idle, the loop holds "
+            "the robot still and checks the limits and links. systemd's notify protocol: "
+            "READY=1, WATCHDOG=1, STATUS=, STOPPING=1. SIGTERM stops the running task with a "
+            "ramp and exits 0; exit 1 if a device cannot be opened, 2 for a bad cell file."
+        ),
+    )
+    serve.add_argument("--config", type=Path, required=True, metavar="CELL.toml")
+    serve.add_argument("--socket", type=Path, help="overrides [service] socket")
+    records = serve.add_mutually_exclusive_group()
+    records.add_argument("--record-dir", type=Path, help="overrides [service] record_dir")
+    records.add_argument("--no-record", action="store_true", help="record nothing")
+    serve.set_defaults(handler=_serve)
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from dlod.config import load_section, read_toml
+    from dlod.service.config import ServiceConfig
+    from dlod.service.daemon import Daemon
+    from dlod.service.journal import Journal
+
+    has_section = "service" in read_toml(args.config)
+    service = load_section(args.config, "service", ServiceConfig) if has_section else None
+    service = service or ServiceConfig()
+    changes: dict[str, object] = {}
+    if args.socket is not None:
+        changes["socket"] = args.socket
+    if args.record_dir is not None or args.no_record:
+        changes["record_dir"] = None if args.no_record else args.record_dir
+    service = service.model_copy(update=changes)
+    journal = Journal()
+    journal.take_logging()
+    daemon = Daemon(args.config, service, journal=journal)
+    return _run_reporting(lambda: asyncio.run(daemon.serve()), "serve")
+
+
+def _add_ctl(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from dlod.service.config import ServiceConfig
+
+    ctl = commands.add_parser(
+        "ctl",
+        help="talk to dlod serve: submit a task, its status, abort",
+        description=(
+            "Exit codes: submit --wait and wait end with the run's (0 succeeded, 1 failed, "
+            "130 aborted); 2 for a task the daemon found invalid (nothing moved); 1 when the "
+            "daemon cannot be reached or refuses (busy, stopping)."
+        ),
+    )
+    default = ServiceConfig().socket
+    ctl.add_argument("--socket", type=Path, default=default, help=f"default {default}")
+    actions = ctl.add_subparsers(dest="action", required=True, metavar="ACTION")
+    submit = actions.add_parser("submit", help="check a task file and run it next")
+    submit.add_argument("task", type=Path, metavar="TASK.json")
+    submit.add_argument("--wait", action="store_true", help="follow the run to its end")
+    wait = actions.add_parser("wait", help="wait for a run to end; print its report")
+    wait.add_argument("run", type=int)
+    status = actions.add_parser("status", help="idle or running, the step, the links")
+    status.add_argument("--json", action="store_true")
+    actions.add_parser("abort", help="stop the running task with a ramp")
+    ctl.set_defaults(handler=_ctl)
+
+
+def _ctl(args: argparse.Namespace) -> int:
+    from dlod.service.ctl import main as ctl_main
+
+    return ctl_main(args.socket, args.action, args)
 
 
 DEMO_TASK = Path("examples/tasks/groove_demo.json")

@@ -27,6 +27,7 @@ SECTIONS = {
     "camera": ("dlod.drivers.camera.config", "CameraConfig"),
     "control": ("dlod.control.safety", "ControlConfig"),
     "vision": ("dlod.features.vision.config", "VisionConfig"),
+    "service": ("dlod.service.config", "ServiceConfig"),
 }
 """Section name -> (module, pydantic model); imported only when the section is read."""
 

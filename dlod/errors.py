@@ -16,6 +16,7 @@ built-in exception a caller would naturally catch (``ValueError``)::
      |    +-- RecordingFileError     a recording cannot be read, or lacks what was asked (.path)
      +-- MissingExtraError           (also ImportError): an optional package is not installed
      +-- OutputError                 a result cannot be written (.path)
+     +-- ServiceError                dlod serve cannot be reached, or refused a request (.socket)
      +-- DeviceError                 a robot, sensor or camera misbehaves (.device)
           +-- ProtocolError          (also ValueError): bytes that are not the protocol
           |                          (.data, an excerpt); the packet is dropped, never a crash
@@ -147,6 +148,14 @@ class OutputError(DlodError):
     def __init__(self, path: Path | str, message: str) -> None:
         self.path = Path(path)
         super().__init__(f"cannot write {self.path}: {message}")
+
+
+class ServiceError(DlodError):
+    """``dlod serve`` at ``socket`` cannot be reached, or refused a request."""
+
+    def __init__(self, socket: Path | str, message: str) -> None:
+        self.socket = Path(socket)
+        super().__init__(f"{socket}: {message}")
 
 
 class DeviceError(DlodError):

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from dlod.config import load_section, read_toml
 from dlod.control.clock import Clock, SimulatedClock, WallClock
-from dlod.control.loop import CellIO, ControlLoop
+from dlod.control.loop import CellIO, ControlLoop, TickListener
 from dlod.control.safety import ControlConfig, SafetyMonitor
 from dlod.control.sampler import MotionSampler
 from dlod.errors import ConfigError, DlodError, MissingExtraError
@@ -141,10 +141,10 @@ class DriverCell:
 
 @contextlib.asynccontextmanager
 async def driver_session(
-    config: Path, control: ControlConfig, task: TaskFile, *, frames: bool = False
+    config: Path, control: ControlConfig, *, vision: bool, frames: bool = False
 ) -> AsyncIterator[Session]:
-    """Open the cell's drivers (robot, F/T, vision when the task uses it) until the end;
-    ``frames``: the vision worker also sends its frames as JPEG (to record them)."""
+    """Open the cell's drivers (robot, F/T, and with ``vision`` the vision worker) until the
+    end; ``frames``: the vision worker also sends its frames as JPEG (to record them)."""
     from dlod.drivers.ft_sensor import FtConfig, FtDriver
     from dlod.drivers.kuka_rsi import RsiConfig, RsiEndpoint
 
@@ -158,12 +158,12 @@ async def driver_session(
         await endpoint.wait_link_up(LINK_UP_TIMEOUT_S)
         ft = await stack.enter_async_context(FtDriver(load_section(config, "ft", FtConfig)))
         ft.add_callback(stream.push_ft)
-        vision = None
-        if any(f.startswith("vision.") for f in _features(task)):
-            vision = await stack.enter_async_context(_vision_worker(config, frames))
-            stack.push_async_callback(_forward_vision(vision, stream))
-        cell = DriverCell(endpoint, ft, vision)
-        yield _Drivers(cell, WallClock(control.period_s), stream, vision)
+        worker = None
+        if vision:
+            worker = await stack.enter_async_context(_vision_worker(config, frames))
+            stack.push_async_callback(_forward_vision(worker, stream))
+        cell = DriverCell(endpoint, ft, worker)
+        yield _Drivers(cell, WallClock(control.period_s), stream, worker)
 
 
 class _Drivers:
@@ -254,7 +254,7 @@ async def run(options: RunOptions, out: TextIO | None = None) -> int:
         config = (options.task.parent / task.cell.config).resolve()
     control = control_config(config)
     async with _session(options, task, config, control) as session:
-        return await _run_on(session, task, options, control, out)
+        return await run_on(session, task, options, control, out)
 
 
 @contextlib.asynccontextmanager
@@ -265,21 +265,39 @@ async def _session(
         simulation = options.simulation or task.cell.simulation
         if simulation is None:
             raise ConfigError(options.task, "no simulated cell: give --simulation NAME", "cell")
-        camera = any(f.startswith("vision.") for f in _features(task))
-        yield SimSession(simulation, control, camera=camera)
+        yield SimSession(simulation, control, camera=watches_vision(task))
         return
     if config is None:
         raise ConfigError(None, "give --config CELL.toml (or --sim)", key="config")
-    async with driver_session(config, control, task, frames=options.record is not None) as session:
-        yield session
+    frames = options.record is not None
+    async with driver_session(config, control, vision=watches_vision(task), frames=frames) as cell:
+        yield cell
 
 
-async def _run_on(
-    session: Session, task: TaskFile, options: RunOptions, control: ControlConfig, out: TextIO
+def watches_vision(task: TaskFile) -> bool:
+    """Whether a step of the task watches a vision feature."""
+    return any(f.startswith("vision.") for f in _features(task))
+
+
+async def run_on(
+    session: Session,
+    task: TaskFile,
+    options: RunOptions,
+    control: ControlConfig,
+    out: TextIO,
+    *,
+    signals: bool = True,
+    listeners: Sequence[TickListener] = (),
+    on_step: Callable[[int, str], None] | None = None,
 ) -> int:
+    """Run a checked task on an open session; the exit code. ``signals``: Ctrl-C and SIGTERM
+    cancel the run (a daemon handles them itself); ``listeners`` see every tick; ``on_step``
+    is told each step's index and label as it starts."""
     loop = ControlLoop(
         session.clock, session.cell, session.stream, SafetyMonitor(control), devices=session.devices
     )
+    for listener in listeners:
+        loop.add_listener(listener)
     features = _features(task)
     sim = options.sim
     name = task.cell.simulation if sim else task.cell.name
@@ -300,6 +318,8 @@ async def _run_on(
                 ticks.log(now, level, result.line())
 
         def step_started(index: int, step: object, stream: FeatureStream) -> None:
+            if on_step is not None:
+                on_step(index, labels[index])
             if ticks is not None:
                 detectors = detectors_metadata({f: stream.detectors(f) for f in features})
                 if index == 0:  # dlod replay re-runs these
@@ -315,7 +335,8 @@ async def _run_on(
             on_start=step_started,
         )
         current = asyncio.current_task()
-        with progress, on_signals(current.cancel if current is not None else lambda: None):
+        cancel = current.cancel if current is not None else lambda: None
+        with progress, on_signals(cancel) if signals else contextlib.nullcontext():
             try:
                 report = await runner.run(task)
             except asyncio.CancelledError:

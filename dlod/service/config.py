@@ -1,0 +1,25 @@
+"""The ``[service]`` section of the cell file: where ``dlod serve`` listens and records."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class ServiceConfig(BaseModel):
+    """How the daemon runs (every key optional; ``dlod serve``'s flags override them)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    socket: Path = Path("/run/dlod/control.sock")
+    """The control socket (``dlod ctl``); systemd's ``RuntimeDirectory=dlod`` makes its folder."""
+    record_dir: Path | None = Path("/var/lib/dlod/recordings")
+    """Every run is recorded here as ``run-NNNN-TASK.mcap``; None: nothing is recorded."""
+    realtime: bool = False
+    """SCHED_FIFO for the control thread and mlockall, where the unit allows them
+    (``LimitRTPRIO``, ``LimitMEMLOCK``); refused, the daemon logs it and runs on."""
+    rt_priority: int = Field(50, ge=1, le=99)
+    """The control thread's SCHED_FIFO priority."""
+    status_interval_s: float = Field(1.0, gt=0.0, le=60.0)
+    """How often ``STATUS=`` is updated for ``systemctl status``."""
