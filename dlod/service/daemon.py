@@ -252,10 +252,12 @@ class Daemon:
         raise error
 
     async def _end_current(self) -> None:
+        """Stop the running task (ramp) and end a submitted one that has not started."""
         if self._current is not None:
             self._current.cancel()
             with contextlib.suppress(asyncio.CancelledError, DlodError):
                 await self._current
+        self._abort()  # the one still pending, if any: its waiters get their answer
 
     def _on_tick(self, context: TickContext) -> None:
         now = time.monotonic()
@@ -348,6 +350,8 @@ class Daemon:
         except TaskFileError as error:
             lines = [f"{error.path}:{line}:{column}: {text}" for line, column, text in error.errors]
             return refusal("the task is invalid: nothing moved", errors=lines)
+        except DlodError as error:  # the cell file changed under the daemon, say
+            return refusal(str(error))
         task = checked.task.model
         if watches_vision(task) and not self._vision:
             return refusal(f"{path}: a step watches vision; {self.config} has no [vision]")
