@@ -477,7 +477,7 @@ def test_an_unknown_or_ambiguous_primitive():
 def test_limits_above_the_cells_are_errors(tmp_path):
     cell = load_cell(CELL)  # 0.5 mm per 12 ms: 41.7 mm/s per axis, 100 mm in total
     assert cell.max_speed_mm_s == pytest.approx(41.667, rel=1e-3)
-    assert cell.devices == {"robot", "ft", "camera", "control", "vision"}
+    assert cell.devices == {"robot", "ft", "camera", "control", "vision", "service"}
     assert cell.control is not None
     assert cell.control.max_force_n == 20.0
     findings = _findings(_task(limits={"max_speed_mm_s": 50, "max_travel_mm": 200}), cell)
