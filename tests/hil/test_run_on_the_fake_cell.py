@@ -117,27 +117,42 @@ def test_the_example_task_succeeds_on_the_fake_cell_and_the_truth_confirms_it(tm
     assert ended.data["motion"] == "stopped"
 
 
-def test_a_sensor_that_goes_silent_during_a_move_stops_it_with_a_complete_recording(
-    tmp_path, ports
+DOWN = {"direction": [0, 0, -1], "max_travel_mm": 25, "timeout_s": 60}  # away from the face
+BLIND_UP = {"detect": {"features": ["ft.M_abs"], "preset": "derived", "start_after_mm": 7.9}}
+
+
+@pytest.mark.parametrize(
+    ("fault", "faults", "step", "limits", "limit"),
+    [
+        ("the F/T sensor goes silent", "ft.silent@9", DOWN, "", "ft_max_age_s"),
+        ("the robot stops sending", "drop@750:*", DOWN, "", "robot_max_age_s"),
+        ("the arch presses too hard", "", BLIND_UP, "max_force_n = 0.12", "max_force_n"),
+    ],
+    ids=lambda value: value if isinstance(value, str) and " " in value else "",
+)
+def test_a_fault_during_a_move_stops_it_with_a_clear_report_and_a_complete_recording(
+    tmp_path, ports, fault, faults, step, limits, limit
 ):
     rsi, can = ports
     task = json.loads(EXAMPLE_TASK.read_text())
-    step = task["steps"][0]
-    step.update(direction=[0, 0, -1], max_travel_mm=25, timeout_s=60)  # away from the face
+    task["steps"][0].update(step)
     task["cell"]["config"] = None
-    task_path = tmp_path / "down.json"
+    task_path = tmp_path / "faulty.json"
     task_path.write_text(json.dumps(task))
+    config = cell_file(tmp_path, rsi, can)
+    if limits:
+        config.write_text(config.read_text().replace("max_force_n = 5.0", limits))
     truth, record = tmp_path / "truth.jsonl", tmp_path / "run.mcap"
-    for _ in fake_cell("arch-onto-ceiling", rsi, can, truth, faults="ft.silent@9"):
-        done = dlod_run(task_path, cell_file(tmp_path, rsi, can), record)
+    for _ in fake_cell("arch-onto-ceiling", rsi, can, truth, faults=faults):
+        done = dlod_run(task_path, config, record)
     assert done.returncode == 1, done.stdout + done.stderr
     assert "FAIL 1 establish_contact" in done.stdout
-    assert "safety stop: ft_max_age_s" in done.stdout
+    assert f"safety stop: {limit}" in done.stdout
     assert "task FAILED" in done.stdout
     recording = read_recording(record)
     assert recording.complete  # closed cleanly after the stop
     logs = [m.data["message"] for m in recording.of(LOG)]
-    assert any("ft_max_age_s" in text for text in logs)
+    assert any(limit in text for text in logs)
     assert recording.of(STATE)[-1].data["motion"] == "fault"
 
 
