@@ -3,7 +3,8 @@
 
 The scenarios listed here are those a task of guarded moves follows to the end with the F/T
 table of ``dlod/contact/ft_table.py``: the recognised state of every step is the ground truth
-at its end. ``docs/skills.md`` has the table of all 23 and says why the others fail.
+at its end (a ``move_keeping``'s, the state it kept, having recognised nothing). ``docs/skills.md``
+has the table of all 23 and says why the others fail.
 
 The overshoot bound: a guarded move stops at ``t_detect``; the detectors put the change at
 ``t_change``; from there the gripper goes on at its cruise speed v until the stop ramp begins,
@@ -30,6 +31,8 @@ FOLLOWED = (
     "end-off-face",
     "body-onto-ridge",
     "body-off-ridge",
+    "ridge-runs-out-at-end",
+    "body-slides-off-ridge-end",
     "arch-onto-ceiling",
     "arch-off-ceiling",
     "arch-onto-ceiling-edge",
@@ -43,7 +46,7 @@ def test_a_task_of_guarded_moves_recognises_every_transition_of_the_scenario(nam
     run = asyncio.run(run_skills(scenario))
     report = run.report
     assert report.ok, report.table()
-    assert [r.recognised for r in report.steps] == run.expected
+    assert run.recognised == run.expected
     assert [r.truth for r in report.steps] == run.expected
     steps = run.task["steps"]
     assert isinstance(steps, list)
@@ -53,6 +56,11 @@ def test_a_task_of_guarded_moves_recognises_every_transition_of_the_scenario(nam
         if step["skill"] == "retreat":
             continue  # a retreat goes its whole way
         assert result.travel_mm is not None
+        if step["skill"] == "move_keeping":  # it went its whole way and saw no transition
+            assert result.recognised is None
+            assert result.overshoot_mm is None
+            assert result.travel_mm == pytest.approx(step["distance_mm"], abs=1e-6)
+            continue
         assert result.travel_mm < step["max_travel_mm"]  # it stopped at the transition
         speed = step["speed_mm_s"]
         assert result.overshoot_mm is not None
@@ -60,23 +68,47 @@ def test_a_task_of_guarded_moves_recognises_every_transition_of_the_scenario(nam
         assert 0 < result.overshoot_mm <= bound, (result.overshoot_mm, bound)
 
 
+def test_the_press_on_reproduces_the_scenarios_depth():
+    # end-off-face presses 8 mm: the guarded move stops short, the move_keeping goes on
+    run = asyncio.run(run_skills(scenarios()["end-off-face"]))
+    first, press, _lift = run.report.steps
+    assert first.travel_mm is not None
+    assert press.travel_mm is not None
+    assert first.travel_mm < 5.0  # stopped about 2.3 mm past the touch, 2 mm down
+    assert first.travel_mm + press.travel_mm == pytest.approx(8.0, abs=0.2)
+
+
 def test_the_evidence_of_a_step_holds_the_events_and_the_features_at_the_transition():
     run = asyncio.run(run_skills(scenarios()["arch-onto-ceiling"]))
-    (result,) = run.report.steps
+    result, _press = run.report.steps
     assert result.events  # e.g. "ft.M_abs L(0, 0, 1, 1) at 2.24 s"
     assert all(e.startswith("ft.") for e in result.events)
     assert result.truth_at_change in ("N", "E/F")  # the detectors' change, near the touch
 
 
 def test_evidence_that_fits_no_successor_stops_the_move():
-    # over the ridge's end the arch rings: an oscillation the F/T table has no row for
-    run = asyncio.run(run_skills(scenarios()["arch-from-face-over-ridge-end"]))
-    first, second = run.report.steps
-    assert first.ok
-    assert not second.ok
-    assert second.reason.startswith("unexpected: ")
+    # at the groove's 1 mm/s the first contact's |M| bends too gently: L(0,0,0,1), no row of N
+    run = asyncio.run(run_skills(scenarios()["groove-insertion"]))
+    (first,) = run.report.steps
+    assert not first.ok
+    assert first.reason.startswith("unexpected: ")
     steps = run.task["steps"]
     assert isinstance(steps, list)
-    assert second.travel_mm is not None
-    assert second.travel_mm < steps[1]["max_travel_mm"]  # stopped, not run to its end
+    assert first.travel_mm is not None
+    assert first.travel_mm < steps[0]["max_travel_mm"]  # stopped, not run to its end
+    assert run.cell.sampler.speed == 0.0
+
+
+def test_a_transition_seen_while_keeping_a_state_stops_the_move():
+    # pressing on against the pyramid's side face bends |M| like E/F -> E/E does
+    run = asyncio.run(run_skills(scenarios()["arch-over-point"]))
+    *_, press = run.report.steps
+    assert press.skill == "move_keeping"
+    assert not press.ok
+    assert press.reason.startswith("E/F not kept: ")
+    steps = run.task["steps"]
+    assert isinstance(steps, list)
+    assert press.travel_mm is not None
+    assert press.travel_mm < steps[press.index]["distance_mm"]
+    assert press.truth == "E/F"  # a false transition: the contact held
     assert run.cell.sampler.speed == 0.0

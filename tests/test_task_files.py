@@ -29,6 +29,7 @@ from dlod.skills.check import (
     alternatives,
     check_file,
     check_task,
+    describe,
     format_alternative,
     load_cell,
     one_transition,
@@ -105,7 +106,7 @@ def _findings(task: dict[str, Any], cell: CellLimits | None = None) -> list[tupl
 
 def test_the_examples_are_the_groove_task_and_one_per_primitive():
     names = {p.stem for p in TASKS}
-    skills = {"establish_contact", "move_until", "rotate", "retreat", "wait_stable"}
+    skills = {"establish_contact", "move_until", "rotate", "retreat", "move_keeping", "wait_stable"}
     assert names == {"hose_into_groove", "groove_demo"} | skills
     for skill in skills:
         model = load_task(EXAMPLES / "tasks" / f"{skill}.json").model
@@ -153,6 +154,7 @@ def test_dlod_schema_prints_the_models_schema(capsys, tmp_path):
         "move_until",
         "rotate",
         "retreat",
+        "move_keeping",
         "wait_stable",
     }
 
@@ -454,6 +456,22 @@ def test_other_skills_rules():
         {"skill": "rotate", "angle_deg": 3, "speed_deg_s": 1, "expect": "E/E1"},
     ]
     assert _findings(_task(steps=[*BASE["steps"], *ok])) == []
+
+
+def test_a_move_keeping_keeps_the_state_it_starts_in_and_has_no_expect():
+    detect = {"features": ["ft.M_abs"], "preset": "hose"}
+    keep = {"skill": "move_keeping", "direction": [0, 0, -1], "distance_mm": 2, "speed_mm_s": 1}
+    task = _task(steps=[BASE["steps"][0], {**keep, "detect": detect}, *BASE["steps"][1:]])
+    loaded = parse_task(_text(task))
+    assert loaded.model.steps[1].expect is None  # E = A
+    assert _findings(task) == []
+    lines = list(describe(loaded.model))
+    assert "move_keeping" in lines[1]
+    assert "E/E1 -> E/E1" in lines[1]
+    with pytest.raises(TaskFileError, match="expect"):
+        parse_task(_text(_task(steps=[{**keep, "detect": detect, "expect": "N"}])))
+    with pytest.raises(TaskFileError, match="detect"):
+        parse_task(_text(_task(steps=[keep])))  # a move that keeps a state watches it
 
 
 def test_an_unknown_or_ambiguous_primitive():

@@ -25,7 +25,8 @@ not being relevant. So for each alternative a of A, some alternative e of E must
 Per skill: ``establish_contact`` adds exactly one contact (usually from N; the paper's groove
 task also establishes E/F1 from E/E1); ``move_until`` ends in something A does not already
 imply, and its ``keep`` holds in A and in E; ``rotate`` may change one contact or none (no
-``expect``: E = A); ``retreat`` establishes none; ``wait_stable`` moves nothing, so A implies E.
+``expect``: E = A); ``retreat`` establishes none; ``move_keeping`` has no ``expect`` (E = A, a
+self loop, so every contact of A must be stable); ``wait_stable`` moves nothing, so A implies E.
 
 **Names.** A named primitive (``E/E1``, ``E/groove.E1``) must be declared by an obstacle, with
 its kind; a name declared by several obstacles is ambiguous unless the body is given.
@@ -67,6 +68,7 @@ from dlod.skills.task import (
     AnyStep,
     Detect,
     EstablishContact,
+    MoveKeeping,
     MoveUntil,
     Retreat,
     Rotate,
@@ -551,15 +553,15 @@ class _Checker:
     def _motion(self, index: int, step: AnyStep, motion: _Motion) -> None:
         at: Pointer = ("steps", index)
         label = step_label(index, step)
-        if isinstance(step, EstablishContact | MoveUntil | Retreat):
-            travel = step.distance_mm if isinstance(step, Retreat) else step.max_travel_mm
-            travel_key = "distance_mm" if isinstance(step, Retreat) else "max_travel_mm"
+        if isinstance(step, EstablishContact | MoveUntil | Retreat | MoveKeeping):
+            fixed = isinstance(step, Retreat | MoveKeeping)
+            travel = _travel_mm(step)
+            travel_key = "distance_mm" if fixed else "max_travel_mm"
             self._speed(label, (*at, "speed_mm_s"), step.speed_mm_s, step.direction)
             self._travel(label, (*at, travel_key), travel, step.direction)
             if step.detect is not None:
                 self._detection(label, (*at, "detect"), step, travel)
-            exact = isinstance(step, Retreat)
-            exceeded = motion.move(step.direction, travel, exact=exact)
+            exceeded = motion.move(step.direction, travel, exact=fixed)
             self._total(label, at, motion, exceeded)
         elif isinstance(step, Rotate):
             self._rotation(label, at, step, motion)
@@ -633,7 +635,11 @@ class _Checker:
                 )
 
     def _detection(
-        self, label: str, at: Pointer, step: EstablishContact | MoveUntil | Retreat, travel: float
+        self,
+        label: str,
+        at: Pointer,
+        step: EstablishContact | MoveUntil | Retreat | MoveKeeping,
+        travel: float,
     ) -> None:
         detect: Detect | None = step.detect
         if detect is None:
@@ -656,7 +662,7 @@ class _Checker:
             self._warning(
                 (*at, "preset"), f"{label}: the {detect.preset} preset on a {material} workpiece"
             )
-        key = "distance_mm" if isinstance(step, Retreat) else "max_travel_mm"
+        key = "distance_mm" if isinstance(step, Retreat | MoveKeeping) else "max_travel_mm"
         if detect.start_after_mm >= travel:
             self._warning(
                 (*at, "start_after_mm"),
@@ -783,6 +789,13 @@ class _Checker:
 
     def _warning(self, at: Pointer, message: str) -> None:
         self.findings.append(Finding(Severity.WARNING, at, message))
+
+
+def _travel_mm(step: EstablishContact | MoveUntil | Retreat | MoveKeeping) -> float:
+    """How far the move goes: its distance, or at most its max_travel_mm."""
+    if isinstance(step, Retreat | MoveKeeping):
+        return step.distance_mm
+    return step.max_travel_mm
 
 
 def _skill_rule(step: AnyStep, change: _Change) -> str | None:

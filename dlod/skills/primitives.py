@@ -2,11 +2,12 @@
 
 Each is a :class:`~dlod.control.loop.Skill` the control loop runs one tick at a time:
 
-- :class:`GuardedMove` (``establish_contact``, ``move_until``, ``retreat``): a linear move whose
-  detectors run only while it cruises and after ``start_after_mm`` (paper 5.2); each tick's
-  events go to state recognition, and the move stops with a ramp at the recognised transition
-  to E. A transition to anything else, or evidence that fits nothing, stops it too (failed);
-  so does reaching ``max_travel_mm`` without E. A retreat always moves its whole distance.
+- :class:`GuardedMove` (``establish_contact``, ``move_until``, ``retreat``, ``move_keeping``): a
+  linear move whose detectors run only while it cruises and after ``start_after_mm`` (paper
+  5.2); each tick's events go to state recognition, and the move stops with a ramp at the
+  recognised transition to E. A transition to anything else, or evidence that fits nothing,
+  stops it too (failed); so does reaching ``max_travel_mm`` without E. A retreat always moves
+  its whole distance; a move_keeping moves its whole distance unless any transition is seen.
 - :class:`Turn` (``rotate``): a turn about the base Z axis, no detection.
 - :class:`WaitStable` (``wait_stable``): no motion; done when every listed feature stayed within
   its band for ``settle_s``.
@@ -18,6 +19,7 @@ transition until standstill (the overshoot) and the time.
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -34,6 +36,14 @@ RAMP_BLANK_MARGIN_S = 0.25
 the F/T table was derived with, ``bench/derive_ft_table.py``)."""
 
 
+class MoveEnd(enum.Enum):
+    """What ends a guarded move."""
+
+    TRANSITION = "transition"  # the transition to a target; failed if the travel runs out
+    DISTANCE = "distance"  # its whole distance; what it sees is reported (a retreat)
+    KEEP = "keep"  # its whole distance; any transition stops it, failed (move_keeping)
+
+
 @dataclass(frozen=True)
 class Transition:
     """What a step is about: one contact going from ``source`` to one of ``targets``."""
@@ -42,6 +52,8 @@ class Transition:
     targets: frozenset[ContactState]
 
     def __str__(self) -> str:
+        if not self.targets:
+            return f"{self.source} kept"  # a move_keeping: no transition is wanted
         return f"{self.source} -> {' | '.join(sorted(str(t) for t in self.targets))}"
 
 
@@ -60,8 +72,9 @@ class Evidence:
 class GuardedMove:
     """A linear move that ends at its transition (see the module docstring).
 
-    :param stop_at_transition: False for a retreat: it moves its whole distance, reporting
-        what it sees.
+    :param ends: what ends the move (:class:`MoveEnd`): its transition (the default), its
+        distance (a retreat, reporting what it sees), or its distance unless the state changes
+        (a move_keeping, whose transition has no targets).
     """
 
     def __init__(
@@ -75,7 +88,7 @@ class GuardedMove:
         features: Sequence[str] = (),
         start_after_mm: float = 0.0,
         timeout_s: float | None = None,
-        stop_at_transition: bool = True,
+        ends: MoveEnd = MoveEnd.TRANSITION,
         start_offset: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
     ) -> None:
         self.name = name
@@ -86,7 +99,7 @@ class GuardedMove:
         self.features = tuple(features)
         self.start_after_mm = start_after_mm
         self.timeout_s = timeout_s
-        self.stop_at_transition = stop_at_transition
+        self.ends = ends
         self.start_offset = start_offset
         self.evidence = Evidence()
         self._armed = False
@@ -118,10 +131,11 @@ class GuardedMove:
             if outcome is not None:
                 return self._stop(outcome, context)
         if sampler.phase is Phase.DONE:
-            if self.stop_at_transition:
+            if self.ends is MoveEnd.TRANSITION:
                 travel = self.move.max_travel_mm
                 return self._done(False, f"no transition within {travel:g} mm", context)
-            return self._done(True, f"moved {sampler.travel:.2f} mm", context)
+            kept = f" keeping {self.transition.source}" if self.ends is MoveEnd.KEEP else ""
+            return self._done(True, f"moved {sampler.travel:.2f} mm{kept}", context)
         if self.timeout_s is not None and context.now_s - self._started_s > self.timeout_s:
             return self._stop(Outcome(False, f"timeout after {self.timeout_s:g} s"), context)
         return None
@@ -150,11 +164,12 @@ class GuardedMove:
         self.evidence.change_s = found.change_t_s
         self.evidence.travel_at_change_mm = self._travel_at(found.change_t_s)
         self.evidence.features = self._features(context)
-        if not self.stop_at_transition:
+        if self.ends is MoveEnd.DISTANCE:
             return None  # a retreat reports what it sees and goes its whole way
         if found.state is not None and found.state in self.transition.targets:
             return Outcome(True, f"recognised {self.transition.source} -> {found.state}")
-        return Outcome(False, f"{found.status.value}: {found}")
+        lost = f"{self.transition.source} not kept: " if self.ends is MoveEnd.KEEP else ""
+        return Outcome(False, f"{lost}{found.status.value}: {found}")
 
     def _stop(self, outcome: Outcome, context: TickContext) -> Outcome | None:
         """Ramp down; the outcome is returned at standstill (with the overshoot)."""

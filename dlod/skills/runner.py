@@ -28,7 +28,7 @@ from dlod.control.trajectory import YawMove
 from dlod.errors import SafetyLimitError
 from dlod.features.stream import FeatureStream
 from dlod.skills.check import alternatives, covers, one_transition
-from dlod.skills.primitives import Evidence, GuardedMove, Transition, Turn, WaitStable
+from dlod.skills.primitives import Evidence, GuardedMove, MoveEnd, Transition, Turn, WaitStable
 from dlod.skills.recognition import (
     FT_DETECTION,
     RecognitionConfig,
@@ -41,6 +41,7 @@ from dlod.skills.recognition import (
 from dlod.skills.task import (
     AnyStep,
     Detect,
+    MoveKeeping,
     MoveUntil,
     Retreat,
     Rotate,
@@ -71,7 +72,7 @@ class StepResult:
     index: int
     label: str
     skill: str
-    transition: str  # "N -> E/E" or "" for a turn or a wait
+    transition: str  # "N -> E/E", "V/F kept" (move_keeping), "" for a turn or a wait
     expected: str  # E as written
     ok: bool
     reason: str
@@ -148,6 +149,20 @@ def step_transition(start: ContactExpression, end: ContactExpression) -> Transit
     return Transition(min(sources, key=str), frozenset(targets))
 
 
+def kept_state(start: ContactExpression) -> Transition:
+    """A move_keeping's transition: from A's contact (N if none; the first by name if several)
+    to nothing, so that any recognised transition ends the move."""
+    contacts = alternatives(start)[0]
+    source = min((_state(p) for p in contacts), key=str, default=ContactState.N)
+    return Transition(source, frozenset())
+
+
+def _ends(step: AnyStep) -> MoveEnd:
+    if isinstance(step, Retreat):
+        return MoveEnd.DISTANCE
+    return MoveEnd.KEEP if isinstance(step, MoveKeeping) else MoveEnd.TRANSITION
+
+
 def _state(pattern: ContactPattern) -> ContactState:
     return ContactState.of(pattern.dlo, pattern.obstacle)
 
@@ -203,6 +218,8 @@ class TaskRunner:
         label = step_label(index, step)
         end = step.expect if step.expect is not None else state
         transition = step_transition(state, end)
+        if isinstance(step, MoveKeeping):
+            transition = kept_state(state)
         skill = self._skill(label, step, transition)
         if self.on_start is not None:
             self.on_start(index, step, self.stream)
@@ -249,7 +266,7 @@ class TaskRunner:
             features=features,
             start_after_mm=detect.start_after_mm if detect is not None else 0.0,
             timeout_s=step.timeout_s,
-            stop_at_transition=not isinstance(step, Retreat),
+            ends=_ends(step),
             start_offset=self._offset(),
         )
 

@@ -316,24 +316,19 @@ class Rotate(_Model):
         return angle_deg
 
 
-class Retreat(_Model):
-    """Move a fixed distance, usually away from every obstacle, back to N (or to ``expect``)."""
+class _FixedMove(_Model):
+    """The fields of a linear move of a fixed distance (retreat, move_keeping)."""
 
-    skill: Literal["retreat"]
     name: StepName | None = None
     """For reports and the log; unique within the task."""
     direction: Direction
     """Unit vector, base frame."""
     distance_mm: TravelMm
-    """mm along ``direction``: the whole retreat (it is not ended by a detection)."""
+    """mm along ``direction``: the whole move (it is not ended by the transition it is for)."""
     speed_mm_s: SpeedMmS
     """mm/s: cruise speed."""
     accel_mm_s2: AccelMmS2 = DEFAULT_ACCEL_MM_S2
     """mm/s²: acceleration and braking."""
-    detect: Detect | None = None
-    """Optional: detections are reported (the contacts leaving), they do not stop the move."""
-    expect: ContactExpr = Field(NoContact(), json_schema_extra={"default": "N"})
-    """The state after the retreat; N unless given."""
     timeout_s: Seconds | None = None
     """s: the step fails after this; None: the runner bounds it by the move's duration."""
 
@@ -345,6 +340,34 @@ class Retreat(_Model):
             accel_mm_s2=self.accel_mm_s2,
             max_travel_mm=self.distance_mm,
         )
+
+
+class Retreat(_FixedMove):
+    """Move a fixed distance, usually away from every obstacle, back to N (or to ``expect``)."""
+
+    skill: Literal["retreat"]
+    detect: Detect | None = None
+    """Optional: detections are reported (the contacts leaving), they do not stop the move."""
+    expect: ContactExpr = Field(NoContact(), json_schema_extra={"default": "N"})
+    """The state after the retreat; N unless given."""
+
+
+class MoveKeeping(_FixedMove):
+    """A guarded move of a fixed distance that keeps the state it starts in (E = A).
+
+    After ``establish_contact``: press on by ``distance_mm`` while the contact holds; in N: a
+    transfer move that must touch nothing. Any transition its detectors see stops it, and the
+    step fails (the state changed, or the evidence fits nothing).
+    """
+
+    skill: Literal["move_keeping"]
+    detect: Detect
+    """The detectors that watch for a change of state (there is no target state)."""
+
+    @property
+    def expect(self) -> None:
+        """E = A: the state the step starts in (a move_keeping has no ``expect`` key)."""
+        return None
 
 
 class WaitStable(_Model):
@@ -366,11 +389,11 @@ class WaitStable(_Model):
     """The state after the wait; None: unchanged (E = A). Nothing moves, so E must hold in A."""
 
 
-AnyStep = EstablishContact | MoveUntil | Rotate | Retreat | WaitStable
+AnyStep = EstablishContact | MoveUntil | Rotate | Retreat | MoveKeeping | WaitStable
 Step = Annotated[AnyStep, Field(discriminator="skill")]
 """One sensori-motor primitive of a task, chosen by its ``skill``."""
 
-SKILLS = ("establish_contact", "move_until", "rotate", "retreat", "wait_stable")
+SKILLS = ("establish_contact", "move_until", "rotate", "retreat", "move_keeping", "wait_stable")
 
 
 class Cell(_Model):
@@ -419,9 +442,6 @@ class Workpiece(_Model):
             if self.diameter_mm is not None and self.inner_diameter_mm >= self.diameter_mm:
                 raise ValueError("inner_diameter_mm must be less than diameter_mm")
         return self
-
-
-_PRIMITIVE_KINDS = {"V": "a vertex (V)", "E": "an edge (E)", "F": "a face (F)"}
 
 
 _PRIMITIVE_KINDS = {"V": "a vertex (V)", "E": "an edge (E)", "F": "a face (F)"}

@@ -1,9 +1,10 @@
 """Running a scenario's task (``fakes.scenarios.tasks``) on the simulated cell, and judging it.
 
 ``python -m fakes.scenarios.skills [NAME ...] [--markdown]`` runs every scenario (or those
-named) as a task of guarded moves, in simulated time, and prints per step the expected state,
-the recognised one, the ground truth at the step's end and the overshoot; ``docs/skills.md``
-keeps its output. ``tests/test_skill_scenarios.py`` asserts on the scenarios that pass.
+named) as a task of guarded moves, in simulated time, and prints per step its skill, the
+expected state, the recognised one, the ground truth at the step's end, the overshoot and the
+result (``ok`` only when the recognised state is the truth); ``docs/skills.md`` keeps its
+output. ``tests/test_skill_scenarios.py`` asserts on the scenarios that pass.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from dlod.control.clock import SimulatedClock
 from dlod.control.loop import ControlLoop
 from dlod.control.safety import ControlConfig, SafetyMonitor
 from dlod.features.stream import FeatureStream
-from dlod.skills.runner import TaskReport, TaskRunner
+from dlod.skills.runner import StepResult, TaskReport, TaskRunner
 from dlod.skills.task_file import parse_task
 from fakes.scenarios.catalog import scenarios
 from fakes.scenarios.scenario import Scenario
@@ -38,16 +39,30 @@ class SkillRun:
 
     @property
     def expected(self) -> list[str]:
-        """The state each step should end in."""
+        """The state each step should end in (a move_keeping's: the one it keeps)."""
         steps = self.task["steps"]
         assert isinstance(steps, list)  # noqa: S101 - built by scenario_task
-        return [str(step.get("expect", "N")) for step in steps]
+        states, state = [], str(self.task["initial_state"])
+        for step in steps:
+            state = state if step["skill"] == "move_keeping" else str(step.get("expect", "N"))
+            states.append(state)
+        return states
+
+    @property
+    def recognised(self) -> list[str | None]:
+        """The state recognition believes in after each step run: what it recognised, or for a
+        move_keeping that saw no transition, the state it kept."""
+        return [
+            self.expected[r.index] if r.skill == "move_keeping" and r.ok else r.recognised
+            for r in self.report.steps
+        ]
 
     @property
     def followed(self) -> bool:
         """Every step succeeded, and recognised what the truth says at its end."""
         return self.report.ok and all(
-            r.recognised is not None and r.recognised == r.truth for r in self.report.steps
+            state is not None and state == r.truth
+            for state, r in zip(self.recognised, self.report.steps, strict=True)
         )
 
 
@@ -76,24 +91,39 @@ def _state(cell: SimCell, t_s: float) -> str:
 
 def table(runs: Sequence[SkillRun], markdown: bool = False) -> str:
     """One row per step of every run."""
-    head = "| scenario | step | expected | recognised | truth | overshoot mm | result |"
-    lines = [head, "|---|---|---|---|---|---|---|"] if markdown else []
+    head = "| scenario | step | skill | expected | recognised | truth | overshoot mm | result |"
+    lines = [head, "|---|---|---|---|---|---|---|---|"] if markdown else []
     for run in runs:
+        steps = run.task["steps"]
+        assert isinstance(steps, list)  # noqa: S101 - built by scenario_task
         for k, expected in enumerate(run.expected):
             result = run.report.steps[k] if k < len(run.report.steps) else None
+            recognised = run.recognised[k] if result else None
             cells = [
                 run.scenario.name,
                 str(k + 1),
+                str(steps[k]["skill"]),
                 expected,
-                (result.recognised or "-") if result else "not run",
+                (recognised or "-") if result else "not run",
                 (result.truth or "-") if result else "-",
                 f"{result.overshoot_mm:.2f}" if result and result.overshoot_mm is not None else "-",
-                ("ok" if result.ok else f"failed: {result.reason[:70]}") if result else "-",
+                _verdict(result, recognised) if result else "-",
             ]
             lines.append("| " + " | ".join(cells) + " |" if markdown else "  ".join(cells))
     followed = sum(r.followed for r in runs)
     lines.append(f"\nfollowed to the end, recognised = truth at every step: {followed}/{len(runs)}")
     return "\n".join(lines)
+
+
+def _verdict(result: StepResult, recognised: str | None) -> str:
+    """``ok`` only for a step that succeeded and recognised the truth."""
+    if not result.ok:
+        return f"failed: {result.reason[:70]}"
+    if recognised is None:
+        return "succeeded, nothing recognised"
+    if recognised != result.truth:
+        return f"succeeded, but recognised {recognised}, truth {result.truth}"
+    return "ok"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
