@@ -58,6 +58,13 @@ class SimCell:
     :param camera: render the fake camera's frames (``fakes.scenarios.frames.cell_camera``) at
         ``camera_period_s`` and push their vision features (``dlod.features.vision``, difference
         mode, the reference the empty cell at the first frame) to the stream.
+    :param fine_interpolation: the servos go to each robot cycle's target along a straight line
+        over the cycle, as a robot controller's fine interpolation between its interpolation
+        cycles does, instead of taking it as a step (the default, as the model has always
+        done). The steps, 0.12 mm at 10 mm/s and 12 ms, shake a DLO pressed on an obstacle:
+        a ripple in |M| at the 83 Hz cycle rate, aliased to 17 Hz at the 10 ms control tick,
+        that the scripted scenarios (moved in 1 ms steps) do not have (``docs/skills.md``).
+        The tool's turn still steps.
     """
 
     def __init__(
@@ -69,6 +76,7 @@ class SimCell:
         camera_period_s: float = 0.04,
         ft: FtSensorConfig = PAPER_RESOLUTION,
         camera: bool = False,
+        fine_interpolation: bool = False,
     ) -> None:
         self.scenario = scenario
         self.plant = start(scenario)
@@ -77,6 +85,9 @@ class SimCell:
         self.sampler = MotionSampler(robot_cycle_s)
         self._start_w_m = self.plant.flange_target_w_m()
         self._target_w_m = self._start_w_m.copy()
+        self._fine = fine_interpolation
+        self._from_w_m = self._start_w_m.copy()  # the servos' target as the cycle began
+        self._cycle_start_s = self.now_s()
         self._yaw_rad = 0.0
         self._turns = self.plant.config.yaw_joint  # the RSI's A turns the tool (or is refused)
         self._wrench_s = self.plant.wrench_sensor()
@@ -112,7 +123,9 @@ class SimCell:
         """Run the plant and the devices' schedules up to ``t_s``."""
         while self.now_s() + 0.5 * self._step_s < t_s:
             self._devices_due()
-            self.plant.command_flange(self._target_w_m, self._yaw_rad if self._turns else None)
+            self.plant.command_flange(
+                self._servo_target_w_m(), self._yaw_rad if self._turns else None
+            )
             self.plant.step()
             self._wrench_s = self.plant.wrench_sensor()
             self._note_truth()
@@ -168,7 +181,16 @@ class SimCell:
             return False
         return True
 
+    def _servo_target_w_m(self) -> NDArray[np.float64]:
+        """The cycle's target, or with fine interpolation the way to it so far."""
+        if not self._fine:
+            return self._target_w_m
+        share = min(1.0, (self.now_s() - self._cycle_start_s) / self._periods["robot"])
+        return self._from_w_m + share * (self._target_w_m - self._from_w_m)
+
     def _robot_cycle(self, now: float) -> None:
+        self._from_w_m = self._servo_target_w_m()
+        self._cycle_start_s = now
         self._ipoc += 1
         step = self.sampler(RobState(str(self._ipoc)))
         if all(math.isfinite(v) for v in step):

@@ -4,7 +4,8 @@
 named) as a task of guarded moves, in simulated time, and prints per step its skill, the
 expected state, the recognised one, the ground truth at the step's end, the overshoot and the
 result (``ok`` only when the recognised state is the truth); ``docs/skills.md`` keeps its
-output. ``tests/test_skill_scenarios.py`` asserts on the scenarios that pass.
+output. ``--fine-interpolation``: the simulated servos interpolate between robot cycles
+(``fakes.sim.SimCell``). ``tests/test_skill_scenarios.py`` asserts on the scenarios that pass.
 """
 
 from __future__ import annotations
@@ -66,11 +67,11 @@ class SkillRun:
         )
 
 
-async def run_skills(scenario: Scenario) -> SkillRun:
-    """Run the scenario's task on its simulated cell."""
+async def run_skills(scenario: Scenario, *, fine_interpolation: bool = False) -> SkillRun:
+    """Run the scenario's task on its simulated cell (``SimCell``'s ``fine_interpolation``)."""
     task = scenario_task(scenario)
     loaded = parse_task(json.dumps(task))
-    cell = SimCell(scenario)
+    cell = SimCell(scenario, fine_interpolation=fine_interpolation)
     stream = FeatureStream()
     cell.connect(stream)
     clock = SimulatedClock(0.01, start_s=cell.now_s(), on_advance=cell.advance_to)
@@ -130,10 +131,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fakes.scenarios.skills")
     parser.add_argument("names", nargs="*", help="scenarios (default: all)")
     parser.add_argument("--markdown", action="store_true")
+    parser.add_argument(
+        "--fine-interpolation",
+        action="store_true",
+        help="the simulated servos interpolate between robot cycles (see fakes.sim.SimCell)",
+    )
     args = parser.parse_args(argv)
     found = scenarios()
     names = args.names or list(found)
-    runs = [asyncio.run(run_skills(found[name])) for name in names]
+    fine = args.fine_interpolation
+    runs = [asyncio.run(run_skills(found[name], fine_interpolation=fine)) for name in names]
     sys.stdout.write(table(runs, args.markdown) + "\n")
     return 0
 
