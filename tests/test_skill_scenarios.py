@@ -23,6 +23,7 @@ import pytest
 
 from dlod.control.safety import ControlConfig
 from dlod.skills.recognition import FT_DETECTION, RecognitionConfig
+from dlod.skills.runner import StepResult
 from fakes.scenarios.catalog import scenarios
 from fakes.scenarios.skills import SkillRun, run_skills
 
@@ -125,3 +126,14 @@ def test_a_transition_seen_while_keeping_a_state_stops_the_move():
     assert press.travel_mm < steps[press.index]["distance_mm"]
     assert press.truth == "E/F"  # a false transition: the contact held
     assert run.cell.sampler.speed == 0.0
+
+
+def test_a_step_that_recognised_other_than_the_truth_says_so():
+    def result(recognised: str, truth: str) -> StepResult:
+        return StepResult(
+            0, "step 1", "establish_contact", "N -> E/F", "E/F", True, "", recognised, truth
+        )
+
+    assert "truth E/block.E2 (not E/F)" in result("E/F", "E/block.E2").line()
+    assert "(not" not in result("E/F", "E/block.F5").line()
+    assert not result("E/E", "E/groove.E1 & E/groove.E3").wrong  # a double contact: no state

@@ -20,12 +20,17 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from dlod.contact import ContactExpression, ContactPattern, ContactState
+from dlod.contact import (
+    ContactExpression,
+    ContactPattern,
+    ContactState,
+    parse_contact_expression,
+)
 from dlod.contact.contacts import NoContact
 from dlod.contact.ft_table import FT_TABLE, SECOND_CONTACT_TABLE
 from dlod.control.loop import ControlLoop, Outcome
 from dlod.control.trajectory import YawMove
-from dlod.errors import SafetyLimitError
+from dlod.errors import ContactExpressionError, SafetyLimitError
 from dlod.features.stream import FeatureStream
 from dlod.skills.check import alternatives, covers, one_transition
 from dlod.skills.primitives import Evidence, GuardedMove, MoveEnd, Transition, Turn, WaitStable
@@ -85,6 +90,14 @@ class StepResult:
     duration_s: float = 0.0
     events: list[str] = field(default_factory=list)
 
+    @property
+    def wrong(self) -> bool:
+        """Simulated: the recognised state is not the truth's (``E/block.F5`` is E/F)."""
+        if self.recognised is None or self.truth is None:
+            return False
+        truth = truth_state(self.truth)
+        return truth is not None and truth != self.recognised
+
     def line(self) -> str:
         """One line for a terminal or a log."""
         mark = "ok  " if self.ok else "FAIL"
@@ -92,7 +105,9 @@ class StepResult:
         if self.transition:
             parts.append(f"{self.transition}: {self.recognised or '-'}")
         if self.truth is not None:
-            parts.append(f"truth {self.truth}")
+            parts.append(
+                f"truth {self.truth}" + (f" (not {self.recognised})" if self.wrong else "")
+            )
         if self.overshoot_mm is not None:
             what = "overshoot" if self.stops_at_transition else "went on after it"
             parts.append(f"{what} {self.overshoot_mm:.2f} mm")
@@ -147,6 +162,17 @@ def step_transition(start: ContactExpression, end: ContactExpression) -> Transit
     if not targets:
         return None
     return Transition(min(sources, key=str), frozenset(targets))
+
+
+def truth_state(contacts: str) -> str | None:
+    """The state of a single contact or N (``E/block.F5``: ``E/F``); None for several."""
+    try:
+        expression = parse_contact_expression(contacts)
+    except ContactExpressionError:
+        return None
+    if isinstance(expression, NoContact):
+        return str(ContactState.N)
+    return str(_state(expression)) if isinstance(expression, ContactPattern) else None
 
 
 def kept_state(start: ContactExpression) -> Transition:
