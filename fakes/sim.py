@@ -61,7 +61,7 @@ class SimCell:
     :param fine_interpolation: the servos go to each robot cycle's target along a straight line
         over the cycle, as a robot controller's fine interpolation between its interpolation
         cycles does, instead of taking it as a step (the default, as the model has always
-        done). The steps, 0.12 mm at 10 mm/s and 12 ms, shake a DLO pressed on an obstacle:
+        done). The steps, 0.12 mm at 10 mm/s and 12 ms, shake a wire slid along an obstacle:
         a ripple in |M| at the 83 Hz cycle rate, aliased to 17 Hz at the 10 ms control tick,
         that the scripted scenarios (moved in 1 ms steps) do not have (``docs/skills.md``).
         The tool's turn still steps.

@@ -175,7 +175,7 @@ def truth_state(contacts: str) -> str | None:
     return str(_state(expression)) if isinstance(expression, ContactPattern) else None
 
 
-def kept_state(start: ContactExpression) -> Transition:
+def kept_transition(start: ContactExpression) -> Transition:
     """A move_keeping's transition: from A's contact (N if none; the first by name if several)
     to nothing, so that any recognised transition ends the move."""
     contacts = alternatives(start)[0]
@@ -243,9 +243,8 @@ class TaskRunner:
     async def _run_step(self, index: int, step: AnyStep, state: ContactExpression) -> StepResult:
         label = step_label(index, step)
         end = step.expect if step.expect is not None else state
-        transition = step_transition(state, end)
-        if isinstance(step, MoveKeeping):
-            transition = kept_state(state)
+        keeps = isinstance(step, MoveKeeping)
+        transition = kept_transition(state) if keeps else step_transition(state, end)
         skill = self._skill(label, step, transition)
         if self.on_start is not None:
             self.on_start(index, step, self.stream)
