@@ -20,15 +20,20 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from dlod.contact import ContactExpression, ContactPattern, ContactState
+from dlod.contact import (
+    ContactExpression,
+    ContactPattern,
+    ContactState,
+    parse_contact_expression,
+)
 from dlod.contact.contacts import NoContact
 from dlod.contact.ft_table import FT_TABLE, SECOND_CONTACT_TABLE
 from dlod.control.loop import ControlLoop, Outcome
 from dlod.control.trajectory import YawMove
-from dlod.errors import SafetyLimitError
+from dlod.errors import ContactExpressionError, SafetyLimitError
 from dlod.features.stream import FeatureStream
 from dlod.skills.check import alternatives, covers, one_transition
-from dlod.skills.primitives import Evidence, GuardedMove, Transition, Turn, WaitStable
+from dlod.skills.primitives import Evidence, GuardedMove, MoveEnd, Transition, Turn, WaitStable
 from dlod.skills.recognition import (
     FT_DETECTION,
     RecognitionConfig,
@@ -41,6 +46,7 @@ from dlod.skills.recognition import (
 from dlod.skills.task import (
     AnyStep,
     Detect,
+    MoveKeeping,
     MoveUntil,
     Retreat,
     Rotate,
@@ -71,7 +77,7 @@ class StepResult:
     index: int
     label: str
     skill: str
-    transition: str  # "N -> E/E" or "" for a turn or a wait
+    transition: str  # "N -> E/E", "V/F kept" (move_keeping), "" for a turn or a wait
     expected: str  # E as written
     ok: bool
     reason: str
@@ -84,6 +90,14 @@ class StepResult:
     duration_s: float = 0.0
     events: list[str] = field(default_factory=list)
 
+    @property
+    def wrong(self) -> bool:
+        """Simulated: the recognised state is not the truth's (``E/block.F5`` is E/F)."""
+        if self.recognised is None or self.truth is None:
+            return False
+        truth = truth_state(self.truth)
+        return truth is not None and truth != self.recognised
+
     def line(self) -> str:
         """One line for a terminal or a log."""
         mark = "ok  " if self.ok else "FAIL"
@@ -91,7 +105,9 @@ class StepResult:
         if self.transition:
             parts.append(f"{self.transition}: {self.recognised or '-'}")
         if self.truth is not None:
-            parts.append(f"truth {self.truth}")
+            parts.append(
+                f"truth {self.truth}" + (f" (not {self.recognised})" if self.wrong else "")
+            )
         if self.overshoot_mm is not None:
             what = "overshoot" if self.stops_at_transition else "went on after it"
             parts.append(f"{what} {self.overshoot_mm:.2f} mm")
@@ -148,6 +164,31 @@ def step_transition(start: ContactExpression, end: ContactExpression) -> Transit
     return Transition(min(sources, key=str), frozenset(targets))
 
 
+def truth_state(contacts: str) -> str | None:
+    """The state of a single contact or N (``E/block.F5``: ``E/F``); None for several."""
+    try:
+        expression = parse_contact_expression(contacts)
+    except ContactExpressionError:
+        return None
+    if isinstance(expression, NoContact):
+        return str(ContactState.N)
+    return str(_state(expression)) if isinstance(expression, ContactPattern) else None
+
+
+def kept_transition(start: ContactExpression) -> Transition:
+    """A move_keeping's transition: from A's contact (N if none; the first by name if several)
+    to nothing, so that any recognised transition ends the move."""
+    contacts = alternatives(start)[0]
+    source = min((_state(p) for p in contacts), key=str, default=ContactState.N)
+    return Transition(source, frozenset())
+
+
+def _ends(step: AnyStep) -> MoveEnd:
+    if isinstance(step, Retreat):
+        return MoveEnd.DISTANCE
+    return MoveEnd.KEEP if isinstance(step, MoveKeeping) else MoveEnd.TRANSITION
+
+
 def _state(pattern: ContactPattern) -> ContactState:
     return ContactState.of(pattern.dlo, pattern.obstacle)
 
@@ -202,7 +243,8 @@ class TaskRunner:
     async def _run_step(self, index: int, step: AnyStep, state: ContactExpression) -> StepResult:
         label = step_label(index, step)
         end = step.expect if step.expect is not None else state
-        transition = step_transition(state, end)
+        keeps = isinstance(step, MoveKeeping)
+        transition = kept_transition(state) if keeps else step_transition(state, end)
         skill = self._skill(label, step, transition)
         if self.on_start is not None:
             self.on_start(index, step, self.stream)
@@ -249,7 +291,7 @@ class TaskRunner:
             features=features,
             start_after_mm=detect.start_after_mm if detect is not None else 0.0,
             timeout_s=step.timeout_s,
-            stop_at_transition=not isinstance(step, Retreat),
+            ends=_ends(step),
             start_offset=self._offset(),
         )
 
