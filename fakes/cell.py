@@ -50,6 +50,7 @@ from fakes.ft_sensor.device import FakeFtSensor, FtSensorConfig
 from fakes.ft_sensor.slcan import SlcanAdapter
 from fakes.ft_sensor.socketcand import SocketcandHub
 from fakes.ft_sensor.virtual import VirtualBusSensor
+from fakes.plant.motion import FineInterpolation
 from fakes.plant.truth import GroundTruth
 from fakes.robot import FakeRobot, RobotConfig, SimulatedClock, TimeMode
 from fakes.robot.config import Pose6
@@ -134,6 +135,7 @@ class Cell:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._target = self.plant.flange_target_w_m()
+        self._servos = FineInterpolation(self._target, config.robot.cycle_s)
         self._yaw_rad = self.plant.yaw_target_rad()
         self._yaw_joint = self.plant.config.yaw_joint
         self._start_a_deg = config.robot.start_pose[3]  # the robot's A at plant yaw 0
@@ -234,7 +236,8 @@ class Cell:
 
     def _step(self) -> None:
         with self._lock:
-            self.plant.command_flange(self._target, self._yaw_rad if self._yaw_joint else None)
+            target = self._servos.at(self.now_s())
+            self.plant.command_flange(target, self._yaw_rad if self._yaw_joint else None)
             self.plant.step()
             self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
             truth = self.plant.ground_truth()
@@ -327,6 +330,8 @@ class Cell:
         if not np.all(np.isfinite(pose)):
             return
         self._target = pose[:3] / 1000.0
+        with self._lock:
+            self._servos.new_cycle(self.now_s(), self._target)
         self._yaw_rad = math.radians(pose[3] - self._start_a_deg)
         if not self.config.realtime:
             self._advance_to(time_s)

@@ -35,6 +35,7 @@ from dlod.control.sampler import MotionSampler
 from dlod.drivers.kuka_rsi.codec import RobState
 from dlod.features.stream import FeatureStream
 from fakes.ft_sensor.device import FakeFtSensor, FtSensorConfig
+from fakes.plant.motion import FineInterpolation
 from fakes.plant.plant import Plant
 from fakes.plant.truth import GroundTruth
 from fakes.scenarios.scenario import Scenario, start
@@ -59,11 +60,9 @@ class SimCell:
         ``camera_period_s`` and push their vision features (``dlod.features.vision``, difference
         mode, the reference the empty cell at the first frame) to the stream.
     :param fine_interpolation: the servos go to each robot cycle's target along a straight line
-        over the cycle, as a robot controller's fine interpolation between its interpolation
-        cycles does, instead of taking it as a step (the default, as the model has always
-        done). The steps, 0.12 mm at 10 mm/s and 12 ms, shake a wire slid along an obstacle:
-        a ripple in |M| at the 83 Hz cycle rate, aliased to 17 Hz at the 10 ms control tick,
-        that the scripted scenarios (moved in 1 ms steps) do not have (``docs/skills.md``).
+        over the cycle (:class:`~fakes.plant.motion.FineInterpolation`), as a real robot's
+        drives do; False: as a step each cycle, whose ripple in |M| (83 Hz, aliased to 17 Hz
+        at the 10 ms control tick) hides a sliding wire's transitions (``docs/skills.md``).
         The tool's turn still steps.
     """
 
@@ -76,7 +75,7 @@ class SimCell:
         camera_period_s: float = 0.04,
         ft: FtSensorConfig = PAPER_RESOLUTION,
         camera: bool = False,
-        fine_interpolation: bool = False,
+        fine_interpolation: bool = True,
     ) -> None:
         self.scenario = scenario
         self.plant = start(scenario)
@@ -85,9 +84,8 @@ class SimCell:
         self.sampler = MotionSampler(robot_cycle_s)
         self._start_w_m = self.plant.flange_target_w_m()
         self._target_w_m = self._start_w_m.copy()
+        self._servos = FineInterpolation(self._start_w_m, robot_cycle_s)
         self._fine = fine_interpolation
-        self._from_w_m = self._start_w_m.copy()  # the servos' target as the cycle began
-        self._cycle_start_s = self.now_s()
         self._yaw_rad = 0.0
         self._turns = self.plant.config.yaw_joint  # the RSI's A turns the tool (or is refused)
         self._wrench_s = self.plant.wrench_sensor()
@@ -183,20 +181,16 @@ class SimCell:
 
     def _servo_target_w_m(self) -> NDArray[np.float64]:
         """The cycle's target, or with fine interpolation the way to it so far."""
-        if not self._fine:
-            return self._target_w_m
-        share = min(1.0, (self.now_s() - self._cycle_start_s) / self._periods["robot"])
-        return self._from_w_m + share * (self._target_w_m - self._from_w_m)
+        return self._servos.at(self.now_s()) if self._fine else self._target_w_m
 
     def _robot_cycle(self, now: float) -> None:
-        self._from_w_m = self._servo_target_w_m()
-        self._cycle_start_s = now
         self._ipoc += 1
         step = self.sampler(RobState(str(self._ipoc)))
         if all(math.isfinite(v) for v in step):
             self._target_w_m = self._target_w_m + np.asarray(step[:3]) / 1000.0
             if self._turns:
                 self._yaw_rad += math.radians(step[3])
+        self._servos.new_cycle(now, self._target_w_m)
         self._done("robot", now)
 
     def _ft_sample(self, now: float) -> None:

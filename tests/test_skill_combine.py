@@ -1,10 +1,16 @@
 """Vision and F/T evidence combined, on the simulated cell with its camera (in simulated time).
 
 The hose's arch is raised against a face (N -> E/F). The camera's free-end height ``vision.p_v``
-changes its slope twice before the contact (the arch's own motion), and once at it; the wrist
-sensor's |M| only at it. With ``combine = either`` the first vision change decides, before the
-hose touches anything: a false transition. With ``both`` the early vision changes find no F/T
-change within the pair window and are dropped; the contact, seen by both, is recognised."""
+changes its slope before the contact (the arch's own motion) and at it; the wrist sensor's |M|
+only at it. With ``combine = either`` the early vision change decides, before the hose touches
+anything: a false transition (V/F while the truth is N), and the step fails. With ``both`` the
+early vision change finds no F/T change within the pair window and is dropped: no false
+transition. At the contact both sensors report, but the camera's change there, p = (0,0,1,1),
+is not Table 2's N -> E/F (whose p has b = ±1), so ``both`` finds the evidence inconsistent and
+stops the move as unexpected, with the hose on the face: the safe end, not a recognition. The
+vision slope parameters (px) were picked by hand for this scenario; Table 2 has not been
+measured against the fake camera (``docs/recognition.md``).
+"""
 
 from __future__ import annotations
 
@@ -35,13 +41,23 @@ def task(combine: str) -> dict[str, Any]:
     return found
 
 
-@pytest.mark.parametrize(("combine", "truth"), [("either", "N"), ("both", "E/block.F5")])
-def test_both_sensors_must_agree_to_keep_the_arch_from_a_false_transition(
-    tmp_path, capsys, combine, truth
-):
+def test_either_takes_the_cameras_early_change_for_a_false_transition(tmp_path, capsys):
+    line = _run(tmp_path, capsys, "either")
+    assert line.startswith("FAIL 1")
+    assert "N -> E/F: V/F | truth N (not V/F)" in line  # recognised before any contact
+    assert "vision@" in line
+
+
+def test_both_drops_the_early_change_and_stops_where_the_camera_disagrees(tmp_path, capsys):
+    line = _run(tmp_path, capsys, "both")
+    assert line.startswith("FAIL 1")
+    assert "N -> E/F: - | truth E/block.F5 |" in line  # nothing recognised, on the face
+    assert "unexpected: unexpected from N; vision@" in line
+    assert "p=(0,0,1,1) fits none" in line
+
+
+def _run(tmp_path: Path, capsys: pytest.CaptureFixture[str], combine: str) -> str:
     path = tmp_path / f"{combine}.json"
     path.write_text(json.dumps(task(combine)))
-    assert main(["run", str(path), "--sim"]) == 0  # E/F recognised either way
-    line = next(s for s in capsys.readouterr().out.splitlines() if s.startswith("ok   1"))
-    assert "N -> E/F: E/F" in line
-    assert f"| truth {truth} |" in line  # the simulation's contacts when the move had stopped
+    assert main(["run", str(path), "--sim"]) == 1
+    return next(s for s in capsys.readouterr().out.splitlines() if s.startswith("FAIL 1"))

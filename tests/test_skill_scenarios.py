@@ -37,23 +37,15 @@ FOLLOWED = (
     "arch-onto-ceiling",
     "arch-off-ceiling",
     "arch-onto-ceiling-edge",
+    "end-slides-over-front",  # these two only with the servos interpolating (fakes.sim.SimCell)
+    "ridge-runs-out-onto-face",
 )
 TICK_S = 0.01
-
-
-FOLLOWED_WITH_FINE_INTERPOLATION = ("end-slides-over-front", "ridge-runs-out-onto-face")
-"""Followed too when the simulated servos interpolate between robot cycles: the 12 ms steps of
-the default cell shake the wire sliding at 10 mm/s (``fakes.sim.SimCell``)."""
 
 
 @pytest.mark.parametrize("name", FOLLOWED)
 def test_a_task_of_guarded_moves_recognises_every_transition_of_the_scenario(name):
     _assert_followed(asyncio.run(run_skills(scenarios()[name])))
-
-
-@pytest.mark.parametrize("name", FOLLOWED_WITH_FINE_INTERPOLATION)
-def test_with_fine_interpolation_the_slides_are_followed_too(name):
-    _assert_followed(asyncio.run(run_skills(scenarios()[name], fine_interpolation=True)))
 
 
 def _assert_followed(run: SkillRun) -> None:

@@ -111,3 +111,28 @@ def targets(start_w_m: Points, moves: Sequence[Move], period_s: float) -> Iterat
     """Flange targets every ``period_s`` through all moves and their pauses."""
     for position, _ in poses(start_w_m, moves, period_s):
         yield position
+
+
+class FineInterpolation:
+    """A robot's targets, one per interpolation cycle, handed to the plant's servos along a
+    straight line over the cycle, as a robot controller's fine interpolation does between its
+    interpolation cycles, rather than as steps: 12 ms steps (0.12 mm at 10 mm/s) shake a DLO
+    pressed on an obstacle with a ripple in |M| at the 83 Hz cycle rate that a real cell's
+    drives do not make (``docs/skills.md``)."""
+
+    def __init__(self, start_w_m: Points, cycle_s: float) -> None:
+        self.cycle_s = cycle_s
+        self._from_w_m = np.array(start_w_m, dtype=np.float64)
+        self._to_w_m = self._from_w_m.copy()
+        self._start_s = -math.inf
+
+    def new_cycle(self, t_s: float, target_w_m: Points) -> None:
+        """A cycle begins at ``t_s`` with its target: go there from where the line is now."""
+        self._from_w_m = self.at(t_s)
+        self._to_w_m = np.array(target_w_m, dtype=np.float64)
+        self._start_s = t_s
+
+    def at(self, t_s: float) -> Points:
+        """The servos' target at ``t_s``."""
+        share = min(1.0, max(0.0, (t_s - self._start_s) / self.cycle_s))
+        return self._from_w_m + share * (self._to_w_m - self._from_w_m)

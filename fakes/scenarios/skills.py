@@ -4,8 +4,9 @@
 named) as a task of guarded moves, in simulated time, and prints per step its skill, the
 expected state, the recognised one, the ground truth at the step's end, the overshoot and the
 result (``ok`` only when the recognised state is the truth); ``docs/skills.md`` keeps its
-output. ``--fine-interpolation``: the simulated servos interpolate between robot cycles
-(``fakes.sim.SimCell``). ``tests/test_skill_scenarios.py`` asserts on the scenarios that pass.
+output. ``--step-servos``: the simulated servos take each robot cycle's target as a step
+instead of interpolating it over the cycle (``fakes.sim.SimCell``).
+``tests/test_skill_scenarios.py`` asserts on the scenarios that pass.
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ class SkillRun:
         )
 
 
-async def run_skills(scenario: Scenario, *, fine_interpolation: bool = False) -> SkillRun:
+async def run_skills(scenario: Scenario, *, fine_interpolation: bool = True) -> SkillRun:
     """Run the scenario's task on its simulated cell (``SimCell``'s ``fine_interpolation``)."""
     task = scenario_task(scenario)
     loaded = parse_task(json.dumps(task))
@@ -132,14 +133,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("names", nargs="*", help="scenarios (default: all)")
     parser.add_argument("--markdown", action="store_true")
     parser.add_argument(
-        "--fine-interpolation",
+        "--step-servos",
         action="store_true",
-        help="the simulated servos interpolate between robot cycles (see fakes.sim.SimCell)",
+        help="the simulated servos take each cycle's target as a step (see fakes.sim.SimCell)",
     )
     args = parser.parse_args(argv)
     found = scenarios()
     names = args.names or list(found)
-    fine = args.fine_interpolation
+    fine = not args.step_servos
     runs = [asyncio.run(run_skills(found[name], fine_interpolation=fine)) for name in names]
     sys.stdout.write(table(runs, args.markdown) + "\n")
     return 0
