@@ -103,8 +103,11 @@ class _Run:
     path: Path
     task: TaskFile
     ended: asyncio.Event = field(default_factory=asyncio.Event)
-    step: str | None = None
+    step: str | None = None  # "2: lay onto E1"
     result: RunResult | None = None
+
+    def step_began(self, index: int, label: str) -> None:
+        self.step = f"{index + 1}: {label}"
 
 
 class Daemon:
@@ -226,7 +229,7 @@ class Daemon:
                 out,
                 signals=False,
                 listeners=(self._on_tick,),
-                on_step=lambda index, label: setattr(run, "step", f"{index + 1}: {label}"),
+                on_step=run.step_began,
             )
         )
         self._current = current
