@@ -218,8 +218,10 @@ def test_the_vision_worker_sees_the_fake_cells_camera_against_its_empty_cell(tmp
     span_s = samples[-1].data["stamp_s"] - samples[0].data["stamp_s"]
     assert len(samples) == pytest.approx(span_s * 25, rel=0.2)  # every frame, 25 a second
     assert len(valid) >= 0.8 * len(samples)  # one hose, found against the empty cell
-    frames = recording.of(CAMERA)  # the worker's JPEG, recorded by the control process
-    assert len(frames) >= 0.9 * len(samples)
+    frames = recording.of(CAMERA)  # the worker's JPEG, the newest at each control tick
+    ticks = [m.log_time_ns for m in recording.of(POSE)]
+    while_ticking = [m for m in samples if ticks[0] <= m.log_time_ns <= ticks[-1]]
+    assert len(frames) >= 0.9 * len(while_ticking)
     assert {m.log_time_ns for m in frames} <= {m.log_time_ns for m in samples}  # capture stamps
     image = cv2.imdecode(np.frombuffer(base64.b64decode(frames[-1].data["data"]), np.uint8), 1)
     assert image is not None
