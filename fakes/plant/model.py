@@ -2,10 +2,11 @@
 
 Bodies: ``flange`` (three slide joints along the world axes, position actuators: the robot's
 linear motion; with ``PlantConfig.yaw_joint`` also a hinge about the world vertical through the
-flange, the robot's A) with the jointless child ``tool``; the DLO is a 1-D flexcomp inside the
-tool with its first edge clamped (``<pin id="0 1"/>``). The wrist sensor is a force and a torque
-sensor at the site ``ft`` where tool and flange meet. Obstacles are static geoms of the world
-body.
+flange, the robot's A; with ``PlantConfig.tilt_joint`` a hinge about a horizontal axis through
+the flange, turned with the yaw, the robot's B or C) with the jointless child ``tool``; the DLO
+is a 1-D flexcomp inside the tool with its first edge clamped (``<pin id="0 1"/>``). The wrist
+sensor is a force and a torque sensor at the site ``ft`` where tool and flange meet. Obstacles
+are static geoms of the world body.
 """
 
 from __future__ import annotations
@@ -44,6 +45,17 @@ class PlantConfig:
     2.3e-3 kg m² that turns about the vertical (flange 2e-3, tool and hose the rest). A robot
     wrist is stiffer, but the hose's moments about the vertical are below 1 mN·m: they turn
     this one by less than 0.05 mrad."""
+    tilt_joint: bool = False
+    """A hinge about the horizontal ``tilt_axis`` through the flange (after the yaw, so the axis
+    turns with the tool in plan), position-servoed: the tool tilts (RSI's B about the tool's y,
+    C about its x). Off, the model is exactly the one without it, as for ``yaw_joint``."""
+    tilt_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    """In the flange's frame: (0, 1, 0), a positive tilt turns the DLO (leaving along +x) down."""
+    tilt_stiffness_nm_rad: float = 100.0
+    tilt_damping_nms_rad: float = 0.9
+    """The tilt servo: about 2.4e-3 kg m² turns about a horizontal axis through the flange, so
+    about 33 Hz at a damping ratio of 0.9. It is stiffer than the yaw's because the DLO's
+    contact forces act with lever arms of up to its length: 0.1 N at 0.3 m tilts it 0.3 mrad."""
     solver_iterations: int = 20
     """MuJoCo's ``iterations``: Newton needs at most 2 here, and the flex's M+K solve reaches its
     round-off floor (a relative residual of 1-2e-8, just above the 1e-8 tolerance) within 20;
@@ -64,7 +76,7 @@ def build_mjcf(config: PlantConfig) -> str:
     <body name="flange" pos="{x} {y} {z}">
       <joint name="x" type="slide" axis="1 0 0"/>
       <joint name="y" type="slide" axis="0 1 0"/>
-      <joint name="z" type="slide" axis="0 0 1"/>{_yaw_joint(config)}
+      <joint name="z" type="slide" axis="0 0 1"/>{_yaw_joint(config)}{_tilt_joint(config)}
       <inertial pos="0 0 0.02" mass="2.0" diaginertia="2e-3 2e-3 2e-3"/>
       <body name="tool" pos="0 0 0">
         <site name="ft" pos="0 0 0" size="0.005"/>
@@ -139,6 +151,16 @@ def _yaw_joint(config: PlantConfig) -> str:
     return '\n      <joint name="yaw" type="hinge" axis="0 0 1"/>'
 
 
+def _tilt_joint(config: PlantConfig) -> str:
+    """After the yaw: MuJoCo turns a body's later joint axes with its earlier hinges."""
+    if not config.tilt_joint:
+        return ""
+    x, y, z = config.tilt_axis
+    if abs(z) > 1e-12:
+        raise ValueError("the tilt axis is horizontal (its z is 0)")
+    return f'\n      <joint name="tilt" type="hinge" axis="{x} {y} {z}"/>'
+
+
 def _servos(config: PlantConfig) -> str:
     servos = [
         f'<position name="servo_{axis}" joint="{axis}" kp="{config.servo_stiffness_n_m}" '
@@ -149,6 +171,11 @@ def _servos(config: PlantConfig) -> str:
         servos.append(
             f'<position name="servo_yaw" joint="yaw" kp="{config.yaw_stiffness_nm_rad}" '
             f'kv="{config.yaw_damping_nms_rad}" ctrlrange="-3.2 3.2"/>'
+        )
+    if config.tilt_joint:
+        servos.append(
+            f'<position name="servo_tilt" joint="tilt" kp="{config.tilt_stiffness_nm_rad}" '
+            f'kv="{config.tilt_damping_nms_rad}" ctrlrange="-1.6 1.6"/>'
         )
     return "\n    ".join(servos)
 

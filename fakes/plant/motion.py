@@ -14,11 +14,12 @@ from fakes.scene import Points
 @dataclass(frozen=True)
 class Move:
     """A straight flange move by ``offset_m`` (world frame) while the tool turns by ``yaw_deg``
-    about the vertical through the flange (counter-clockwise seen from above), then a pause.
+    about the vertical through the flange (counter-clockwise seen from above) and tilts by
+    ``tilt_deg`` about the plant's tilt axis (``PlantConfig.tilt_axis``), then a pause.
 
-    Translation and turn follow one trapezoidal profile: the slower of the two at its own speed
-    and acceleration sets the time and the other is scaled to it, so the flange moves on a
-    straight line and the tool turns in proportion to the distance travelled.
+    Translation, turn and tilt follow one trapezoidal profile: the slowest of them at its own
+    speed and acceleration sets the time and the others are scaled to it, so the flange moves on
+    a straight line and the tool turns and tilts in proportion to the distance travelled.
     """
 
     offset_m: tuple[float, float, float]
@@ -28,26 +29,38 @@ class Move:
     yaw_deg: float = 0.0
     yaw_speed_deg_s: float = 5.0
     yaw_acceleration_deg_s2: float = 20.0
+    tilt_deg: float = 0.0
+    tilt_speed_deg_s: float = 5.0
+    tilt_acceleration_deg_s2: float = 20.0
 
     def duration_s(self) -> float:
         """Time the move takes, pause included."""
-        return max(self._translation_s(), self._turn_s()) + self.pause_s
+        return max(self._translation_s(), self._turn_s(), self._tilt_s()) + self.pause_s
 
     def position_m(self, t_s: float) -> float:
         """Distance travelled after t_s (trapezoid, or triangle for short moves)."""
         distance = float(np.linalg.norm(self.offset_m))
-        if self._turn_leads():
-            return distance * self._turned(t_s)
-        return _travelled(distance, self.speed_m_s, self.acceleration_m_s2, t_s)
+        lead = self._leader()
+        if lead == "translation":
+            return _travelled(distance, self.speed_m_s, self.acceleration_m_s2, t_s)
+        return distance * self._share(lead, t_s)
 
     def yaw_at_deg(self, t_s: float) -> float:
         """The turn so far after t_s (deg), in proportion to the distance travelled."""
-        if self.yaw_deg == 0.0:
+        return self._angle_at(self.yaw_deg, t_s)
+
+    def tilt_at_deg(self, t_s: float) -> float:
+        """The tilt so far after t_s (deg), in proportion to the distance travelled."""
+        return self._angle_at(self.tilt_deg, t_s)
+
+    def _angle_at(self, angle_deg: float, t_s: float) -> float:
+        if angle_deg == 0.0:
             return 0.0
-        if self._turn_leads():
-            return self.yaw_deg * self._turned(t_s)
+        lead = self._leader()
+        if lead != "translation":
+            return angle_deg * self._share(lead, t_s)
         distance = float(np.linalg.norm(self.offset_m))
-        return self.yaw_deg * self.position_m(t_s) / distance
+        return angle_deg * self.position_m(t_s) / distance
 
     def _translation_s(self) -> float:
         distance = float(np.linalg.norm(self.offset_m))
@@ -56,14 +69,35 @@ class Move:
     def _turn_s(self) -> float:
         return _profile_time(abs(self.yaw_deg), self.yaw_speed_deg_s, self.yaw_acceleration_deg_s2)
 
-    def _turn_leads(self) -> bool:
-        return self.yaw_deg != 0.0 and self._turn_s() > self._translation_s()
+    def _tilt_s(self) -> float:
+        return _profile_time(
+            abs(self.tilt_deg), self.tilt_speed_deg_s, self.tilt_acceleration_deg_s2
+        )
 
-    def _turned(self, t_s: float) -> float:
-        """The share of the turn done after t_s, on the turn's own profile."""
-        angle = abs(self.yaw_deg)
-        done = _travelled(angle, self.yaw_speed_deg_s, self.yaw_acceleration_deg_s2, t_s)
-        return done / angle
+    def _leader(self) -> str:
+        """Which of translation, turn and tilt sets the time (the translation on a tie)."""
+        lead, longest = "translation", self._translation_s()
+        if self.yaw_deg != 0.0 and self._turn_s() > longest:
+            lead, longest = "yaw", self._turn_s()
+        if self.tilt_deg != 0.0 and self._tilt_s() > longest:
+            lead = "tilt"
+        return lead
+
+    def _share(self, lead: str, t_s: float) -> float:
+        """The share of the leading turn or tilt done after t_s, on its own profile."""
+        if lead == "yaw":
+            angle, speed, acceleration = (
+                abs(self.yaw_deg),
+                self.yaw_speed_deg_s,
+                self.yaw_acceleration_deg_s2,
+            )
+        else:
+            angle, speed, acceleration = (
+                abs(self.tilt_deg),
+                self.tilt_speed_deg_s,
+                self.tilt_acceleration_deg_s2,
+            )
+        return _travelled(angle, speed, acceleration, t_s) / angle
 
 
 def _travelled(distance: float, speed: float, acceleration: float, t_s: float) -> float:
@@ -93,8 +127,20 @@ def poses(
     start_w_m: Points, moves: Sequence[Move], period_s: float, start_yaw_rad: float = 0.0
 ) -> Iterator[tuple[Points, float]]:
     """Flange targets and yaw targets (rad) every ``period_s`` through all moves and pauses."""
+    for position, yaw, _ in tool_poses(start_w_m, moves, period_s, start_yaw_rad):
+        yield position, yaw
+
+
+def tool_poses(
+    start_w_m: Points,
+    moves: Sequence[Move],
+    period_s: float,
+    start_yaw_rad: float = 0.0,
+    start_tilt_rad: float = 0.0,
+) -> Iterator[tuple[Points, float, float]]:
+    """Flange targets, yaw and tilt targets (rad) every ``period_s`` through all moves."""
     here = np.asarray(start_w_m, dtype=float)
-    yaw = start_yaw_rad
+    yaw, tilt = start_yaw_rad, start_tilt_rad
     for move in moves:
         direction = np.asarray(move.offset_m, dtype=float)
         distance = float(np.linalg.norm(direction))
@@ -102,9 +148,14 @@ def poses(
         steps = max(1, round(move.duration_s() / period_s))
         for k in range(1, steps + 1):
             t_s = k * period_s
-            yield here + unit * move.position_m(t_s), yaw + math.radians(move.yaw_at_deg(t_s))
+            yield (
+                here + unit * move.position_m(t_s),
+                yaw + math.radians(move.yaw_at_deg(t_s)),
+                tilt + math.radians(move.tilt_at_deg(t_s)),
+            )
         here = here + direction
         yaw += math.radians(move.yaw_deg)
+        tilt += math.radians(move.tilt_deg)
 
 
 def targets(start_w_m: Points, moves: Sequence[Move], period_s: float) -> Iterator[Points]:

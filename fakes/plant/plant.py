@@ -19,8 +19,8 @@ class Plant:
     """One cell in MuJoCo, deterministic: the same commands give the same run.
 
     The wrist wrench is the load the tool puts on the sensor, in the sensor frame S (origin at
-    the flange face, axes those of the world frame turned with the tool about the vertical by
-    the yaw; without a yaw joint S never turns): at rest it is the tool's and the DLO's weight
+    the flange face, axes those of the world frame turned with the tool by the yaw and the tilt;
+    without those joints S never turns): at rest it is the tool's and the DLO's weight
     pulling down, F_z = -(m_tool + m_dlo) g.
     """
 
@@ -35,6 +35,8 @@ class Plant:
         self._flange = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "flange")
         self._site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "ft")
         self._yaw = self.model.joint("yaw").qposadr[0] if self.config.yaw_joint else None
+        self._tilt = self.model.joint("tilt").qposadr[0] if self.config.tilt_joint else None
+        self._tilt_ctrl = self.model.actuator("servo_tilt").id if self.config.tilt_joint else None
         self._contact_force = np.zeros(6)
         self._parts = self._geom_parts()
         material = self.config.material
@@ -52,18 +54,24 @@ class Plant:
         warnings = (mujoco.mjtWarning.mjWARN_INERTIA, mujoco.mjtWarning.mjWARN_BADQACC)
         return sum(int(self.data.warning[w].number) for w in warnings)
 
-    def command_flange(self, target_w_m: Points, yaw_rad: float | None = None) -> None:
+    def command_flange(
+        self, target_w_m: Points, yaw_rad: float | None = None, tilt_rad: float | None = None
+    ) -> None:
         """Set the servo targets: the flange goes there with the servos' lag; ``yaw_rad``, if
         given, turns the tool to that angle about the vertical (counter-clockwise seen from
-        above, 0 at the start).
+        above, 0 at the start); ``tilt_rad`` tilts it about ``PlantConfig.tilt_axis``.
 
-        :raises ValueError: for a yaw when the plant has no yaw joint.
+        :raises ValueError: for a yaw (a tilt) when the plant has no yaw (tilt) joint.
         """
         self.data.ctrl[:3] = np.asarray(target_w_m, dtype=float) - self._start
         if yaw_rad is not None:
             if self._yaw is None:
                 raise ValueError("this plant has no yaw joint (PlantConfig.yaw_joint)")
             self.data.ctrl[3] = yaw_rad
+        if tilt_rad is not None:
+            if self._tilt_ctrl is None:
+                raise ValueError("this plant has no tilt joint (PlantConfig.tilt_joint)")
+            self.data.ctrl[self._tilt_ctrl] = tilt_rad
 
     def step(self, steps: int = 1) -> None:
         """Advance the physics by ``steps`` time steps."""
@@ -140,6 +148,14 @@ class Plant:
         """The tool's turn about the vertical, counter-clockwise seen from above (0 without a
         yaw joint)."""
         return float(self.data.qpos[self._yaw]) if self._yaw is not None else 0.0
+
+    def tilt_target_rad(self) -> float:
+        """The angle the tilt servo is told to hold (0 without a tilt joint)."""
+        return float(self.data.ctrl[self._tilt_ctrl]) if self._tilt_ctrl is not None else 0.0
+
+    def tilt_rad(self) -> float:
+        """The tool's tilt about ``PlantConfig.tilt_axis`` (0 without a tilt joint)."""
+        return float(self.data.qpos[self._tilt]) if self._tilt is not None else 0.0
 
     def dlo_points_w_m(self) -> Points:
         """The DLO's centre line, from the clamp to the free end."""

@@ -18,7 +18,7 @@ import numpy as np
 from dlod.contact import parse_contact_expression
 from fakes.plant.materials import Material
 from fakes.plant.model import PlantConfig, build_mjcf
-from fakes.plant.motion import Move, poses
+from fakes.plant.motion import Move, tool_poses
 from fakes.plant.obstacles import Obstacle
 from fakes.plant.plant import Plant
 from fakes.plant.truth import GroundTruth
@@ -48,10 +48,14 @@ class Scenario:
     pitch_deg: float = 0.0
     note: str = ""  # how the experiment works, for fakes/README.md
     yaw_joint: bool = False  # the tool can turn about the vertical (moves with ``yaw_deg``)
+    tilt_joint: bool = False  # the tool can tilt (moves with ``tilt_deg``)
+    tilt_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)  # PlantConfig.tilt_axis
 
     def __post_init__(self) -> None:
         if not self.yaw_joint and any(move.yaw_deg for move in self.moves):
             raise ValueError(f"scenario {self.name}: a move turns the tool, but no yaw_joint")
+        if not self.tilt_joint and any(move.tilt_deg for move in self.moves):
+            raise ValueError(f"scenario {self.name}: a move tilts the tool, but no tilt_joint")
 
     def config(self) -> PlantConfig:
         """The plant of this scenario."""
@@ -60,6 +64,8 @@ class Scenario:
             obstacles=self.obstacles,
             pitch_deg=self.pitch_deg,
             yaw_joint=self.yaw_joint,
+            tilt_joint=self.tilt_joint,
+            tilt_axis=self.tilt_axis,
         )
 
     @property
@@ -155,15 +161,27 @@ class Rest:
 
 
 @cache
-def rest(material: Material, pitch_deg: float = 0.0, yaw_joint: bool = False) -> Rest:
+def rest(
+    material: Material,
+    pitch_deg: float = 0.0,
+    yaw_joint: bool = False,
+    tilt_joint: bool = False,
+    tilt_axis: tuple[float, float, float] = (0.0, 1.0, 0.0),
+) -> Rest:
     """The DLO come to rest without obstacles: every scenario starts from it.
 
     Settling takes seconds of computing (the hose creeps for ten seconds of simulated time),
     so the result is kept in ``$DLOD_CACHE`` (default ``~/.cache/dlod``) under a hash of the
     MuJoCo model and version: the physics is deterministic, the file only saves the time. A
-    plant with a yaw joint has a state of its own (one more joint), so a rest of its own.
+    plant with a yaw (or tilt) joint has a state of its own (one more joint), so a rest of its own.
     """
-    config = PlantConfig(material=material, pitch_deg=pitch_deg, yaw_joint=yaw_joint)
+    config = PlantConfig(
+        material=material,
+        pitch_deg=pitch_deg,
+        yaw_joint=yaw_joint,
+        tilt_joint=tilt_joint,
+        tilt_axis=tilt_axis,
+    )
     path = _cache_dir() / f"rest-{_model_key(config)}.npz"
     try:
         with np.load(path) as saved:
@@ -211,7 +229,14 @@ def _save(path: Path, arrays: dict[str, Points]) -> None:
 def start(scenario: Scenario) -> Plant:
     """The scenario's plant with the DLO at rest (obstacles are placed clear of it)."""
     plant = Plant(scenario.config())
-    plant.restore(rest(scenario.material, scenario.pitch_deg, scenario.yaw_joint).state)
+    at = rest(
+        scenario.material,
+        scenario.pitch_deg,
+        scenario.yaw_joint,
+        scenario.tilt_joint,
+        scenario.tilt_axis,
+    )
+    plant.restore(at.state)
     if plant.raw_contacts():
         raise ValueError(f"scenario {scenario.name}: an obstacle touches the DLO at rest")
     return plant
@@ -233,11 +258,17 @@ def run(
     result = ScenarioRun(scenario, wrench)
     start_wall, start_sim = time.monotonic(), plant.time_s
     last: GroundTruth | None = None
-    yaw = plant.yaw_target_rad()
-    for k, (target, yaw_rad) in enumerate(poses(plant.flange_target_w_m(), moves, period, yaw)):
+    yaw, tilt = plant.yaw_target_rad(), plant.tilt_target_rad()
+    for k, (target, yaw_rad, tilt_rad) in enumerate(
+        tool_poses(plant.flange_target_w_m(), moves, period, yaw, tilt)
+    ):
         if k >= total:
             break
-        plant.command_flange(target, yaw_rad if scenario.yaw_joint else None)
+        plant.command_flange(
+            target,
+            yaw_rad if scenario.yaw_joint else None,
+            tilt_rad if scenario.tilt_joint else None,
+        )
         plant.step()
         wrench[k, 0] = plant.time_s - start_sim
         wrench[k, 1:] = plant.wrench_sensor()
