@@ -279,6 +279,8 @@ class GrooveGeometry:
     at y < 0 and the far wall at y > 0, with the channel, ``width_m`` wide, between them.
     ``centre_w_m`` is the middle of the channel floor (the top of the base plate). The groove task
     (``fakes/scenarios/groove.py``) turns it so that the hose crosses it obliquely.
+    ``inclination_deg`` tilts the whole groove about its left through ``centre_w_m``: its axis
+    falls by that angle towards the +x end of the groove frame (0: level).
     """
 
     centre_w_m: tuple[float, float, float] = (0.20, 0.0, 0.0)  # top of the base plate, mid-channel
@@ -288,6 +290,7 @@ class GrooveGeometry:
     wall_thickness_m: float = 0.006
     base_thickness_m: float = 0.010
     yaw_deg: float = 0.0
+    inclination_deg: float = 0.0
 
 
 def groove(name: str = "groove", geometry: GrooveGeometry | None = None) -> Obstacle:
@@ -297,7 +300,7 @@ def groove(name: str = "groove", geometry: GrooveGeometry | None = None) -> Obst
     the same edge of the far wall, E3 the top outer edge of the near wall (away from the
     channel); F1 is the near wall's inner face (towards the channel), F2 the channel floor (the
     base plate's top face, between the walls). Turned by ``yaw_deg``, the boxes are convex
-    meshes; along world x they stay MuJoCo boxes.
+    meshes; along world x (and level) they stay MuJoCo boxes.
     """
     g = geometry or GrooveGeometry()
     centre = np.asarray(g.centre_w_m, dtype=float)
@@ -316,6 +319,9 @@ def groove(name: str = "groove", geometry: GrooveGeometry | None = None) -> Obst
         _turned_box_part(name, part, centre + _turn(np.asarray(offset), yaw), np.asarray(half), yaw)
         for part, offset, half in boxes
     )
+    if g.inclination_deg:
+        left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+        parts = tuple(_inclined(part, centre, left, math.radians(g.inclination_deg)) for part in parts)
     # box faces: 0 -x, 1 +x, 2 -y, 3 +y, 4 -z, 5 +z (in the groove frame)
     fixed = {
         ("near_wall", frozenset({3, 5})): "E1",
@@ -334,6 +340,15 @@ def _turn(vector: Points, yaw: float) -> Points:
         [c * vector[0] - s * vector[1], s * vector[0] + c * vector[1], vector[2]]
     )
     return turned
+
+
+def _inclined(part: Part, pivot: Points, axis: Points, angle: float) -> Part:
+    """The part turned by ``angle`` (rad) about the horizontal unit ``axis`` through ``pivot``
+    (right-handed: about the groove's left, a positive angle lowers its +x end); a convex mesh."""
+    c, s = math.cos(angle), math.sin(angle)
+    relative = part.vertices_w_m - pivot
+    turned = relative * c + np.cross(axis, relative) * s + np.outer(relative @ axis, axis) * (1 - c)
+    return Part(part.body, part.name, pivot + turned, part.faces)
 
 
 def _turned_box_part(body: str, name: str, centre: Points, half: Points, yaw: float) -> Part:

@@ -25,7 +25,7 @@ import numpy as np
 from fakes.plant.materials import HOSE, WIRE, Material
 from fakes.plant.motion import Move
 from fakes.plant.obstacles import Obstacle, bent_ridge, box, convex, wedge
-from fakes.scenarios.groove import groove_task
+from fakes.scenarios.groove import groove_task, trigger_task
 from fakes.scenarios.scenario import Rest, Scenario, Unproducible, rest
 
 DOWN_DEG = 25.0
@@ -364,7 +364,7 @@ def _off_point(y_deg: float = POINT_Y_DEG) -> tuple[Move, ...]:
 def scenarios() -> dict[str, Scenario]:
     """Every scenario by name."""
     found = _end_first_scenarios() + _lying_scenarios() + _ridge_scenarios() + _arch_scenarios()
-    return {s.name: s for s in [*found, groove_task()]}
+    return {s.name: s for s in [*found, trigger_task(), groove_task()]}
 
 
 _Make = Callable[[str, str, Obstacle, tuple[Move, ...], str], Scenario]

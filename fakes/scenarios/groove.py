@@ -111,16 +111,21 @@ from fakes.scene import Points
 PAPER_SEQUENCE = ("N", "E/E1", "E/E1 & (E/E2 | E/E3)", "E/F1", "E/F1 & E/F2")
 """The paper's sequence for the task (section 2.3)."""
 
-EXPECTED = ("N", "E/E1", "E/E1 & (E/E2 | E/E3)", "E/E3")
-"""What the plant does: the paper's first three states, then the hose pivots onto E3 alone."""
+EXPECTED = PAPER_SEQUENCE
+"""What the tilting plant does (``groove_task``): the whole of the paper's sequence."""
+
+TRIGGER_EXPECTED = ("N", "E/E1", "E/E1 & (E/E2 | E/E3)", "E/E3")
+"""What the translating plant does (``trigger_task``): the paper's first three states, then the
+hose pivots onto E3 alone."""
 
 
 @dataclass(frozen=True)
 class GrooveLayout:
-    """The groove task's geometry and motion, relative to the hose at rest."""
+    """The groove's geometry relative to the hose at rest (the defaults: ``trigger_task``'s)."""
 
     pitch_deg: float = -20.0  # the hose leaves the clamp pointing up: its outer half is level
-    yaw_deg: float = -6.0  # the groove's axis against the hose (world x), seen from above
+    yaw_deg: float = -6.0  # the groove's axis against the hose (world x), seen from above;
+    # < 0: the hose passes from the near wall over E1 to the channel, > 0 from the channel to it
     crossing_x_m: float = 0.235  # the hose's centre line at rest crosses the line of E1 here
     width_m: float = 0.016
     wall_height_m: float = 0.012
@@ -128,9 +133,23 @@ class GrooveLayout:
     base_thickness_m: float = 0.010
     start_x_m: float = 0.15  # the groove's ends, world x
     end_x_m: float = 0.36
-    gap_m: float = 0.002  # E1 under the hose at rest
-    press_m: float = 0.013  # the move down
+    gap_m: float = 0.002  # the near wall under the hose at rest
+    inclination_deg: float = 0.0  # the groove's axis falls by this much away from the gripper
+    press_m: float = 0.013  # trigger_task's move down
     press_speed_m_s: float = 0.001
+
+
+TILT_LAYOUT = GrooveLayout(
+    yaw_deg=6.0,
+    crossing_x_m=0.12,
+    wall_height_m=0.026,
+    wall_thickness_m=0.003,
+    start_x_m=0.07,
+    end_x_m=0.30,
+    gap_m=0.0011,
+    inclination_deg=4.0,
+)
+"""``groove_task``'s groove: the hose comes over the channel and crosses the near wall outwards."""
 
 
 def groove_geometry(layout: GrooveLayout | None = None) -> GrooveGeometry:
@@ -139,10 +158,11 @@ def groove_geometry(layout: GrooveLayout | None = None) -> GrooveGeometry:
     lay = layout or GrooveLayout()
     at = rest(HOSE, lay.pitch_deg)
     turn = math.radians(-lay.yaw_deg)  # > 0: the hose passes from the near wall to the channel
-    if turn <= 0:
-        raise ValueError("the groove must be turned clockwise (yaw_deg < 0) against the hose")
-    # the hose (world y = 0) crosses E1's line at crossing_x_m and the channel's centre line w/2
-    # further on; the groove's centre slides along its axis to span start_x_m..end_x_m
+    if turn == 0:
+        raise ValueError("the groove must be turned against the hose (yaw_deg != 0)")
+    # the hose (world y = 0) crosses E1's line at crossing_x_m and the channel's centre line
+    # w/2 / sin(turn) further on (before it for turn < 0); the groove's centre slides along its
+    # axis to span start_x_m..end_x_m
     on_axis = lay.crossing_x_m + lay.width_m / 2 / math.sin(turn)
     along = ((lay.start_x_m + lay.end_x_m) / 2 - on_axis) / math.cos(turn)
     cx, cy = on_axis + along * math.cos(turn), -along * math.sin(turn)
@@ -157,6 +177,7 @@ def groove_geometry(layout: GrooveLayout | None = None) -> GrooveGeometry:
             wall_thickness_m=lay.wall_thickness_m,
             base_thickness_m=lay.base_thickness_m,
             yaw_deg=lay.yaw_deg,
+            inclination_deg=lay.inclination_deg,
         )
 
     floor = at.height_at(lay.crossing_x_m) - lay.wall_height_m
@@ -165,8 +186,63 @@ def groove_geometry(layout: GrooveLayout | None = None) -> GrooveGeometry:
     return at_floor(floor)
 
 
-def groove_task(layout: GrooveLayout | None = None) -> Scenario:
-    """The paper's groove task as far as translation takes it (see the module docstring)."""
+def groove_task() -> Scenario:
+    """The paper's groove task, the whole sequence, with a tool that tilts (the module docstring)."""
+    obstacle = groove("groove", groove_geometry(TILT_LAYOUT))
+    return Scenario(
+        name="groove-insertion-tilt",
+        row="task",
+        material=HOSE,
+        obstacles=(obstacle,),
+        moves=tilt_moves(),
+        expected=EXPECTED,
+        pitch_deg=TILT_LAYOUT.pitch_deg,
+        tilt_joint=True,
+        note=(
+            "the paper's whole groove task: the hose comes over the channel of an inclined "
+            "U-groove and crosses its near wall outwards; lowered onto E1, tilted down about E1 "
+            "onto E3 (the trigger), tilted about a point behind E1 until, pressed down, it slides "
+            "off E1 against F1; tilted on, it lies down on the floor F2"
+        ),
+    )
+
+
+FLANGE_START_W_M = (0.0, 0.0, 0.30)  # PlantConfig.flange_start_w_m
+TRIGGER_TILT_DEG = 7.0
+"""The tilt about the E1 contact that brings the hose onto E3 (at 6.75 degrees), and a little."""
+
+
+def tilt_moves() -> tuple[Move, ...]:
+    """``groove_task``'s motion (the module docstring says what each move does and when).
+
+    The tilts are position-servoed turns of the tool about a horizontal axis through the flange
+    (world y: nose down is positive); a move's straight flange offset and tilt together are a
+    turn about another axis parallel to it, the pivot (to first order: the flange moves on the
+    chord of the arc), given for each.
+    """
+    per_degree = np.array([0.8311e-3, 0.0, 1.9452e-3])  # the flange, tilting about E1 (m/deg)
+    trigger = per_degree * TRIGGER_TILT_DEG
+    return (
+        Move((0.0, 0.0, -0.006), speed_m_s=0.001, pause_s=0.0),  # onto E1 (at 2.1 mm) and on
+        Move(  # about the E1 contact (0.1146, -0.0006, 0.2542): the free part down onto E3
+            (float(trigger[0]), 0.0, float(trigger[2])),
+            tilt_deg=TRIGGER_TILT_DEG,
+            tilt_speed_deg_s=0.25,
+            pause_s=0.0,
+        ),
+        Move(  # about (0.0586, -0.0001, 0.2540), 56 mm behind E1: presses E1, keeps E3
+            (0.01221, 0.0, 0.00986), tilt_deg=12.0, tilt_speed_deg_s=0.25, pause_s=0.5
+        ),
+        Move((0.0, 0.0, -0.0040), speed_m_s=0.0005, pause_s=0.5),  # down: off E1 onto F1
+        Move(  # tilt on with the flange 1.44 mm towards the near wall: the end lies on F2
+            (0.0, -0.00144, 0.0), tilt_deg=10.8, tilt_speed_deg_s=0.5, pause_s=0.5
+        ),
+        Move((0.0, 0.0, -0.001), speed_m_s=0.0005, pause_s=1.0),  # pressed on: it stays
+    )
+
+
+def trigger_task(layout: GrooveLayout | None = None) -> Scenario:
+    """The paper's groove task as far as translation takes it (the module docstring)."""
     lay = layout or GrooveLayout()
     obstacle = groove("groove", groove_geometry(lay))
     press = Move((0.0, 0.0, -lay.press_m), speed_m_s=lay.press_speed_m_s, pause_s=1.0)
@@ -176,12 +252,12 @@ def groove_task(layout: GrooveLayout | None = None) -> Scenario:
         material=HOSE,
         obstacles=(obstacle,),
         moves=(press,),
-        expected=EXPECTED,
+        expected=TRIGGER_EXPECTED,
         pitch_deg=lay.pitch_deg,
         note=(
             "the hose, crossing the U-groove at 6 degrees, is lowered onto the near wall's inner "
             "top edge E1, pivots onto its outer top edge E3 (the paper's double-contact trigger) "
-            "and, pressed on, leaves E1; turning the tool does not bring it onto F1"
+            "and, pressed on, leaves E1; without a tilt of the tool it does not reach F1"
         ),
     )
 
