@@ -321,7 +321,8 @@ def groove(name: str = "groove", geometry: GrooveGeometry | None = None) -> Obst
     )
     if g.inclination_deg:
         left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-        parts = tuple(_inclined(part, centre, left, math.radians(g.inclination_deg)) for part in parts)
+        down = math.radians(g.inclination_deg)
+        parts = tuple(_inclined(part, centre, left, down) for part in parts)
     # box faces: 0 -x, 1 +x, 2 -y, 3 +y, 4 -z, 5 +z (in the groove frame)
     fixed = {
         ("near_wall", frozenset({3, 5})): "E1",

@@ -187,7 +187,7 @@ def groove_geometry(layout: GrooveLayout | None = None) -> GrooveGeometry:
 
 
 def groove_task() -> Scenario:
-    """The paper's groove task, the whole sequence, with a tool that tilts (the module docstring)."""
+    """The paper's groove task, its whole sequence, with a tool that tilts (module docstring)."""
     obstacle = groove("groove", groove_geometry(TILT_LAYOUT))
     return Scenario(
         name="groove-insertion-tilt",
@@ -233,7 +233,7 @@ def tilt_moves() -> tuple[Move, ...]:
         Move(  # about (0.0586, -0.0001, 0.2540), 56 mm behind E1: presses E1, keeps E3
             (0.01221, 0.0, 0.00986), tilt_deg=12.0, tilt_speed_deg_s=0.25, pause_s=0.5
         ),
-        Move((0.0, 0.0, -0.0040), speed_m_s=0.0005, pause_s=0.5),  # down: off E1 onto F1
+        Move((0.0, 0.0, -0.0045), speed_m_s=0.0005, pause_s=0.5),  # down: off E1 onto F1
         Move(  # tilt on with the flange 1.44 mm towards the near wall: the end lies on F2
             (0.0, -0.00144, 0.0), tilt_deg=10.8, tilt_speed_deg_s=0.5, pause_s=0.5
         ),
