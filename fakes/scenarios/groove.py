@@ -8,91 +8,70 @@ bring it against the face F1 and move it down along F1 onto F2. The names are th
 edge of the far wall, E3 the near wall's outer top edge, F1 the near wall's inner face, F2 the
 channel floor.
 
-The plant produces the first three states, not the last two; the scenario (``EXPECTED``) is
-``N -> E/E1 -> E/E1 & E/E3 -> E/E3``, with the gripper translating only. Turning the tool about
-the vertical (``PlantConfig.yaw_joint``, RSI's A) does not get it further either: see "With a
-turn" at the end.
+``groove_task`` (scenario ``groove-insertion-tilt``) produces the whole sequence in the ground
+truth, with a tool that tilts (``PlantConfig.tilt_joint``, a hinge about the horizontal y axis
+through the flange: the robot's B). ``trigger_task`` (``groove-insertion``, the demo's cell) is
+the earlier translating one: ``N -> E/E1 -> E/E1 & E/E3 -> E/E3``.
 
-**Geometry.** The hose (polyurethane, 6/4 mm, 300 mm) leaves the clamp pointing up 20 degrees
-(``pitch_deg=-20``): it rises to a flat top 150 mm out and its outer half is almost level
-(4 mm of fall over 150 mm). The groove is a plain U of three boxes, channel 16 mm wide (5 mm
-either side of the hose), walls 12 mm high and 6 mm thick on a 10 mm base plate, 210 mm long,
-turned 6 degrees about the vertical (clockwise seen from above) against the hose. In plan the
-hose thus crosses the groove obliquely: coming from the gripper it passes over the near wall's
-outer top edge E3, over the wall's top and over its inner top edge E1 (its centre line crosses
-the two edges' lines 178 and 235 mm from the clamp) and ends over the channel, its free end
-7 mm from the far wall and 12 mm above the floor. The groove's height is set from the hose at
-rest so that E1, where the hose is lowest over the wall, is 2 mm under it (``gap_m``).
+**Geometry (``TILT_LAYOUT``).** The hose (polyurethane, 6/4 mm, 300 mm, clamp pitched up 20
+degrees: it rises to a crest 157 mm out) comes over the channel and crosses the near wall
+*outwards*: the groove is turned 6 degrees counter-clockwise (seen from above) against it, so
+that, from the gripper, the hose is over the channel (it enters the groove over its open end,
+x = 70 mm), crosses E1 120 mm out, the near wall's top and E3 (57 mm further), and its free
+part lies outside. The walls are thin (3 mm, sheet-metal-like) and high (26 mm, the floor deep
+below the hose), the channel 16 mm wide, and the groove is inclined: its axis falls 4 degrees
+away from the gripper (``GrooveGeometry.inclination_deg``), so that the near wall is higher
+where the hose comes from the channel. At rest the near wall is 1.1 mm under the hose (where it
+is nearest, by ``clearance``).
 
-**Motion.** One slow straight move down, 13 mm at 1 mm/s:
+**Motion (``tilt_moves``), in scenario time** (the flange's offsets are of its servo target; a
+tilt is nose down about the flange's y; a move's straight offset and tilt together are a turn
+about a parallel axis, the pivot):
 
-- ``N -> E/E1``: after 2 mm the hose's body comes down onto E1, 243 mm from the clamp: a point
-  contact, because the hose crosses the edge at 6 degrees (a straight edge along a hose that
-  curves down under its weight is first touched at the hose's end or at the edge's end);
-- ``E/E1 -> E/E1 & E/E3``: the clamp goes on down and the hose pivots on E1 until, 4.6 mm
-  later, it also rests on E3 (171 mm out): it lies across the top of the near wall, touching
-  both top edges (its slight downward curvature keeps it off the top face between them).
-  Where the hose is this flat, E1's push towards the channel lies almost within the friction
-  cone: the contact creeps 9 mm along the edge, but the hose pivots rather than sliding down
-  into the channel;
-- ``E/E1 & E/E3 -> E/E3``: the double contact is the paper's trigger, an instant of the motion
-  (about 1 mm of it): pressed on, the hose pivots on E3, its free part lifts off E1 and it
-  creeps outwards along E3, on which it stays for the next 10 mm. The move ends 5 mm into
-  that.
+1. Down 6 mm at 1 mm/s. ``N -> E/E1`` at 2.0 s (2 mm down): the hose's body comes down onto E1,
+   which it crosses from the channel side while still rising. Pressed on, it stays on E1 alone:
+   E1 pushes it towards the channel (the edge under a rising hose is a ramp) and the contact
+   creeps out along the hose.
+2. Tilt 7.0 degrees at 0.25 deg/s about the E1 contact (pivot (114.6, -0.6, 254.2) mm; the
+   flange moves (0.83, 0, 1.95) mm per degree). ``E/E1 -> E/E1 & E/E3`` at 33.1 s, after 6.75
+   degrees: the free part beyond E1 turns down onto E3 while E1 keeps its load. A pure press
+   cannot do it: with E1 between the gripper and E3, lowering the gripper lifts the free part
+   (E1 is a fulcrum), and the E1-first order means the free hose is above E3.
+3. Tilt 12 degrees at 0.25 deg/s about a point 60 mm behind E1 (pivot (58.6, -0.1, 254.0) mm,
+   flange (12.21, 0, 9.86) mm): E1 is pressed (the hose's height there falls) and E3 kept (the
+   free part turns down faster than the lever lifts it: a pivot less than 2/3 of the clamp-E1
+   distance behind E1). No transition; the contact on E1 creeps towards the hose's end.
+4. Down 4.5 mm at 0.5 mm/s. ``-> E/F1`` at 91.1 s, after 4.25 mm: the contact's creep reaches
+   the end, the hose slides off E1 into the channel and its side, bent in plan by E1's push,
+   springs back against F1 (E/F1, below the edge); the end falls onto the floor with it (V/F2:
+   the settled set is ``E/F1, V/F2``). E3 holds until then (on a level groove it goes seconds
+   before: see the earlier findings).
+5. Tilt 10.8 degrees at 0.5 deg/s with the flange 1.44 mm towards the near wall (world -y).
+   ``E/F1 -> E/F1 & E/F2`` at 112.9 s, after 10.4 degrees: the end's slope flattens (a tilt
+   with the end propped) and the body lies down on the floor; the sideways part keeps it on F1
+   (without it the body leaves F1 for V/F1).
+6. Down 1 mm at 0.5 mm/s: E/F1 & E/F2 stays.
 
-**Why not E/F1 and E/F1 & E/F2.** A double contact on two top edges needs the hose to cross the
-groove obliquely: a hose along the walls lies on the top face between E1 and E3, and cannot
-bridge E1 and E2 in a channel wider than itself. Crossing obliquely, the first contact of a hose
-that curves down is at the lowest crossing; for that to be the inner edge E1 the hose must end
-over the channel (crossing both walls, it would first touch an outer edge), and the second
-contact comes on the gripper's side of E1, where lowering the clamp brings the hose down (the
-other side rises, pivoting on E1): that is E3, never E2. The hose's free part then lies over the
-channel and points away from the near wall by the crossing angle. E/F1, the hose's body along
-the inner face F1 below E1, needs that free part down in the channel and bent back towards the
-wall by the same angle, and nothing does that: E1 and F1 push the hose towards the channel (an
-edge the hose slides down is a ramp); a sideways move of the gripper moves the free part further
-from F1 either way (outwards it pivots it about E1, inwards it carries it along); and E3, which
-does push the hose outwards and swings the free part towards the near wall, does so while the
-hose pivots on it, which lifts the free part off E1 and above the wall's top (at the end of this
-run the free end is over the near wall). Bringing the body along the far wall's inner face
-instead (the face the free part points at) needs its end pushed sideways by 2/3 of its length
-times the angle's tangent before more than the end touches; moving the gripper that far slides
-the hose's crossing of the near wall some 200 mm along the wall, off it. With a groove along the
-hose E/F1 and E/F1 & E/F2 are easy (lower the hose into the channel, move it sideways against
-F1, lower it onto the floor), but then it never touches two top edges at once, and its first
-touch of E1 is with its end (V/E1). So the sequence stops at the trigger.
+The sequence of settled contact sets is exactly N, {E/E1}, {E/E1, E/E3}, {E/F1, V/F2},
+{E/F1, E/F2}. It is narrow: the trigger tilt works from 6.9 to 7.0 degrees (at 7.1 E1 is lost
+for 2 s during move 3; at 6.85, with a floor 8 mm deeper, or with a pause after a guarded stop
+right at E3, E3 goes 0.4 s before F1: the set {E/E1} alone, not the paper's). A controller's guarded
+moves that stop on each transition land at the same places only to these tolerances.
 
-**With a turn.** Turning the tool about the vertical (``PlantConfig.yaw_joint``) turns the hose in
-plan, but from the trigger it does not reach E/F1. Found by simulation: some 110 pressing-only
-runs over a grid (pitch -14 to -17, groove at 2 to 5 degrees, walls 3 or 5 mm thick, 16 mm
-high, E1 crossed 140 to 210 mm out) and some 40 with turns (about the flange, about the E1
-contact, between E3 and E1; with pressing, lifting and pushing along the hose):
-
-- E/F1 is the hose's body against F1 below the edge: the part beyond E1 must fall faster than
-  it leaves the wall. Level at E1, as here, it never does: turned clockwise (towards the wall)
-  the free part swings over E1 onto the wall's top face (-4 degrees about the flange: E3 lost
-  at -0.9, the end on the top face at -1.9, off the wall's outside at -3).
-- The free part hangs into the channel where it leaves E1 descending: E1 past the crest of the
-  pitched-up hose, E3 before it (pitch -14 or -15, walls 4 to 5 mm, 2.5 to 4 degrees: its end
-  hangs 10 to 12 mm below the wall's top at the trigger, its side 0.3 to 1.8 mm off F1). But an
-  edge under a descending hose pushes it into the channel, away from F1 (the contact normal
-  leans by atan(slope / sin(angle)), far beyond friction's 11 degrees), and only a turn towards
-  the wall holds it back.
-- Turning about the flange slides the hose outwards over E1: the free part shortens and rises
-  (-3 degrees: its end from 11 mm below the top back over the wall). Turning about the E1
-  contact keeps the free part but moves the gripper towards the wall, 3 mm a degree. Where the
-  hose rises from the gripper, below the wall's top, to E3 50 to 60 mm out, it meets the wall's
-  outer face and jams (the flange 3 to 5 mm off its target, 0.6 N·m twisting the wrist), then
-  pivots on E3 and slides out over E1. Where E3 is touched by the gripper's own end of the hose
-  (pitch -14, 2.5 degrees), the gripper may move in: the turn brings the hose's side to 0.26 mm
-  off F1, where the edge's push holds it, until at -0.8 to -0.9 degrees the gripper's end slides
-  off E3 onto the wall's top (E1 and the top face: the trigger lost, no F1).
-- Pressing, the wall under the hose is a fulcrum: lowering the gripper lifts the free part, so
-  even against F1 the hose would not go down onto F2 by lowering.
-
-The paper's insertion thus needs the hose's first part to pass over the near wall (the gripper
-above the channel), which a gripper that cannot tilt reaches only by lifting the hose off the
-groove between the trigger and E/F1.
+**Earlier findings (translation and yaw, ~150 runs, ``trigger_task``).** With the hose crossing
+from the near wall's top into the channel (the gripper outside, E3 between it and E1) the
+trigger comes by lowering alone, but the free part beyond E1 then points away from F1 by the
+crossing angle, and nothing brings it back: E1 and F1 push it into the channel, a sideways move
+of the gripper moves it further from F1 either way, turning about the vertical
+(``PlantConfig.yaw_joint``) swings it over E1 onto the wall's top or slides the hose out over
+E1 (turning about the flange, about E1, between E3 and E1, with pressing, lifting and pushing),
+and the wall is a fulcrum: lowering lifts the free part, so not onto F2 either. A hose along the
+groove reaches F1 and F2 easily but never touches two top edges at once. Tilts alone in that
+layout lift the free part (a nose-down tilt with the hose on E3 pivots it up there) or lift it
+off E3. Crossing outwards from the channel, the way this scenario does, fixes F1 (the hose's
+channel side is bent in plan parallel to F1 by E1's push) and costs the trigger: E3 then lies
+beyond E1, reached only by a tilt about E1, and unloaded by any further press on a level
+groove (``{E/E1}`` alone for 0.4 to 20 s before F1 in some 30 runs); the incline is what keeps it.
 """
 
 from __future__ import annotations
