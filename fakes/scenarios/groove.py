@@ -209,7 +209,7 @@ def tilt_moves() -> tuple[Move, ...]:
             tilt_speed_deg_s=0.25,
             pause_s=0.0,
         ),
-        Move(  # about (0.0586, -0.0001, 0.2540), 56 mm behind E1: presses E1, keeps E3
+        Move(  # about (0.0586, -0.0001, 0.2540), 60 mm behind E1: presses E1, keeps E3
             (0.01221, 0.0, 0.00986), tilt_deg=12.0, tilt_speed_deg_s=0.25, pause_s=0.5
         ),
         Move((0.0, 0.0, -0.0045), speed_m_s=0.0005, pause_s=0.5),  # down: off E1 onto F1
