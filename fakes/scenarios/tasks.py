@@ -15,8 +15,9 @@ the same experiment the way a robot programmer would, by skills. Each move becom
   reaches the scenario's depth less what the move stopped short of that bound.
 
 The scenario is followed up to its first transition out of the graph (a double contact), which
-a single contact's steps cannot express. Detection is the F/T sensor's with the ``derived``
-preset, the settings the F/T table was derived with.
+a single contact's steps cannot express, or to its first move that turns or tilts the tool
+(turns and tilts about a contact are not steps of this conversion). Detection is the F/T
+sensor's with the ``derived`` preset, the settings the F/T table was derived with.
 """
 
 from __future__ import annotations
@@ -47,8 +48,8 @@ def scenario_task(scenario: Scenario, run: ScenarioRun | None = None) -> dict[st
     state = "N"
     for index, move in enumerate(scenario.moves):
         start_s = _start_s(scenario, index)
-        if start_s > cut_s:
-            break
+        if start_s > cut_s or move.yaw_deg or move.tilt_deg:
+            break  # out of the graph, or a turn or tilt of the tool: no step for it here
         transitions = by_move.get(index, [])
         whole = start_s + move.duration_s() <= cut_s
         steps += _move_steps(move, transitions, start_s, material, state if whole else None)
