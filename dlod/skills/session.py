@@ -293,8 +293,10 @@ async def run_on(
     """Run a checked task on an open session; the exit code. ``signals``: Ctrl-C and SIGTERM
     cancel the run (a daemon handles them itself); ``listeners`` see every tick; ``on_step``
     is told each step's index and label as it starts."""
+    vision = watches_vision(task)  # an open camera the task does not watch cannot stop it
+    devices = [device for device in session.devices if device != "camera" or vision]
     loop = ControlLoop(
-        session.clock, session.cell, session.stream, SafetyMonitor(control), devices=session.devices
+        session.clock, session.cell, session.stream, SafetyMonitor(control), devices=devices
     )
     for listener in listeners:
         loop.add_listener(listener)
