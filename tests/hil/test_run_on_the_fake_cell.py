@@ -5,7 +5,6 @@ processes. The fake cell's ground truth (``--truth``) confirms what the run reco
 from __future__ import annotations
 
 import base64
-import itertools
 import json
 import os
 import re
@@ -185,13 +184,17 @@ def test_sigterm_stops_the_robot_with_a_ramp_and_closes_the_recording(tmp_path, 
     recording = read_recording(record)
     assert recording.complete
     assert any("interrupted" in m.data["message"] for m in recording.of(LOG))
-    z = [m.data["commanded"]["z_mm"] for m in recording.of(POSE)]
-    speeds = [abs(b - a) / 0.01 for a, b in itertools.pairwise(z)]  # mm/s per tick
-    moving = [k for k, v in enumerate(speeds) if v > 0.5]
+    poses = recording.of(POSE)
+    z = np.array([m.data["commanded"]["z_mm"] for m in poses])
+    t = np.array([m.data["stamp_s"] for m in poses])
+    # over 0.1 s (8 robot cycles): a tick sees 0, 1 or 2 of the 12 ms cycles, more when late
+    speeds = np.abs(z[10:] - z[:-10]) / (t[10:] - t[:-10])
+    moving = np.flatnonzero(speeds > 0.5)
     cruise, last = moving[len(moving) // 2], moving[-1]
-    assert speeds[cruise] == pytest.approx(1.0, abs=0.3)  # 1 mm/s down
-    assert all(v < 1.3 for v in speeds[cruise:])  # no jump on the way to standstill
-    assert speeds[-1] < speeds[cruise]  # the ramp (500 mm/s² from 1 mm/s: within a tick)
+    assert speeds[cruise] == pytest.approx(1.0, abs=0.15)  # 1 mm/s down
+    assert speeds[cruise:].max() < 1.2  # no jump on the way to standstill
+    assert speeds[-1] < speeds[cruise]  # the last window ends at rest (the ramp: 2 ms)
+    assert abs(z[-1] - z[-2]) <= 0.0121  # no more than one cycle's step at 1 mm/s at the end
     assert last > cruise
 
 
