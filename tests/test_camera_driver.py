@@ -129,7 +129,7 @@ async def test_the_stream_survives_the_server_going_away(renderer, no_leaks, cap
         try:
             async with Camera(settings) as camera:
                 before = await camera.next_frame(timeout_s=1.0)
-                server.close()
+                server.close()  # holds this loop 0.1 s: the events must still come in order
                 await wait_until(lambda: camera.stats().open_failures >= 3)
                 with pytest.raises(DeviceTimeoutError, match="no reply to a new frame"):
                     await camera.next_frame(timeout_s=0.1)

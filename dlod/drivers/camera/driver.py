@@ -55,6 +55,13 @@ class CameraEventKind(enum.Enum):
     FAILED = "failed"  # the worker ended on an unexpected error
 
 
+_FAILURES = {
+    "open_failures": CameraEventKind.OPEN_FAILED,
+    "read_failures": CameraEventKind.READ_FAILED,
+}
+"""The source's failure counters and the events they are."""
+
+
 @dataclass(frozen=True)
 class CameraEvent(DeviceEvent):
     """One event of the camera; ``error`` is set for every problem."""
@@ -101,7 +108,7 @@ class Camera(Device[Frame]):
         self._stale = False
         self._link_losses = 0
         self._latency = LatencyStats(capacity=1000)
-        self._reported = (self._source.state, self._source.counts())
+        self._reported = self._source.state
 
     async def open(self) -> None:
         """Start capturing and wait for the first frame.
@@ -271,16 +278,15 @@ class Camera(Device[Frame]):
     def _worker_news(self) -> None:
         """On the loop: wake the consumer; each new failure, reconnect or end is an event."""
         self._wake.set()
-        (state_before, before), state = self._reported, self._source.state
-        now = self._source.counts()
-        self._reported = (state, now)
+        state_before, state = self._reported, self._source.state
+        self._reported = state
+        for counter, message in self._source.take_news():  # in the order they happened
+            if counter == "reconnects":
+                self._event(CameraEventKind.RECONNECTED, message)
+            else:
+                kind = _FAILURES[counter]
+                self._event(kind, message, DeviceError(self.name, message))
         error = self._source.last_error or "no error reported"
-        if now["open_failures"] > before["open_failures"]:
-            self._event(CameraEventKind.OPEN_FAILED, error, DeviceError(self.name, error))
-        if now["read_failures"] > before["read_failures"]:
-            self._event(CameraEventKind.READ_FAILED, error, DeviceError(self.name, error))
-        if now["reconnects"] > before["reconnects"]:
-            self._event(CameraEventKind.RECONNECTED, f"reopened {self.config.source}")
         if state is not state_before and state is SourceState.ENDED:
             self._event(CameraEventKind.ENDED, f"the recording {self.config.source} ended")
         if state is not state_before and state is SourceState.FAILED:

@@ -18,6 +18,7 @@ import math
 import os
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,7 @@ from dlod.errors import ConfigError
 _logger = logging.getLogger(__name__)
 
 JOIN_POLL_S = 0.01  # how often an async close looks whether the worker has ended
+NEWS_CAPACITY = 1000  # failures and reconnects kept for the driver (the oldest go first)
 V4L2_SELECT_TIMEOUT_ENV = "OPENCV_VIDEOIO_V4L_SELECT_TIMEOUT"  # OpenCV's V4L2 grab() wait, s
 
 
@@ -175,6 +177,7 @@ class FrameSource:
         self._counts = {"dropped": 0, "reconnects": 0, "open_failures": 0, "read_failures": 0}
         self._format: tuple[int, int, str, float] = (0, 0, "", 0.0)
         self._last_error: str | None = None
+        self._news: deque[tuple[str, str]] = deque(maxlen=NEWS_CAPACITY)  # oldest first
         self._ever_streamed = False
 
     def start(self) -> FrameSource:
@@ -236,6 +239,14 @@ class FrameSource:
         """The failure and reconnect counters now (cheap: no percentiles)."""
         with self._lock:
             return dict(self._counts)
+
+    def take_news(self) -> list[tuple[str, str]]:
+        """The failures and reconnects since the last call, oldest first: ``(counter,
+        message)``, the counter ``open_failures``, ``read_failures`` or ``reconnects``."""
+        with self._lock:
+            news = list(self._news)
+            self._news.clear()
+        return news
 
     def stats(self) -> SourceStats:
         """A snapshot of the live statistics."""
@@ -313,6 +324,7 @@ class FrameSource:
             self._format = _read_format(capture)
             if self._ever_streamed:
                 self._counts["reconnects"] += 1
+                self._news.append(("reconnects", f"reopened {self._spec}"))
         width, height, fourcc, fps = self._format
         _logger.info(
             "%s: opened %s (%dx%d %s %.1f Hz)", self.name, self._spec, width, height, fourcc, fps
@@ -377,6 +389,7 @@ class FrameSource:
         with self._lock:
             self._counts[counter] += 1
             self._last_error = message
+            self._news.append((counter, message))
         _logger.debug("%s: %s", self.name, message)
         self._notify()
 
