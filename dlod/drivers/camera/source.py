@@ -235,11 +235,6 @@ class FrameSource:
         frame = self._latest
         return age_s(None if frame is None else frame.capture_s, now_s)
 
-    def counts(self) -> dict[str, int]:
-        """The failure and reconnect counters now (cheap: no percentiles)."""
-        with self._lock:
-            return dict(self._counts)
-
     def take_news(self) -> list[tuple[str, str]]:
         """The failures and reconnects since the last call, oldest first: ``(counter,
         message)``, the counter ``open_failures``, ``read_failures`` or ``reconnects``."""
