@@ -9,7 +9,8 @@ answers at ``--rsi`` (the dlod daemon). The robot's base frame is the world fram
 TCP is the flange (the sensor's face), starting where the scenario starts. When the scenario's
 plant has a yaw joint (``--yaw`` gives it one), RSI's A (the turn about the base Z axis) turns
 the tool: the cell opens the A correction to +-``YAW_CORRECTION_DEG`` and the plant's yaw
-follows the robot's A.
+follows the robot's A. When it has a tilt joint (``groove-insertion-tilt``), RSI's B (about the
+base Y axis) tilts the tool the same way, within +-``TILT_CORRECTION_DEG``.
 
 - ``--realtime`` (default): the physics runs in its own thread paced to the wall clock, the
   robot on absolute 12 ms deadlines; F/T sensor and camera on the monotonic clock.
@@ -67,7 +68,10 @@ rather than the Mini45's 3e-3; it saturates near 0.2 N·m, ten times the hose's 
 
 YAW_CORRECTION_DEG = 45.0
 """POSCORR of A with a yaw plant, from each run's start (the monitor 5 degrees more): room for
-the groove task's turns; B and C stay fixed, the plant cannot tilt."""
+the groove task's turns."""
+TILT_CORRECTION_DEG = 45.0
+"""POSCORR of B with a tilt plant, the same way: the groove task tilts about 30 degrees. C stays
+fixed: no plant rolls."""
 
 RESTART_S = 1.0  # wall time between an RSI run's end and the next RSI_ON
 WAIT_POLL_S = 0.001
@@ -139,6 +143,9 @@ class Cell:
         self._yaw_rad = self.plant.yaw_target_rad()
         self._yaw_joint = self.plant.config.yaw_joint
         self._start_a_deg = config.robot.start_pose[3]  # the robot's A at plant yaw 0
+        self._tilt_rad = self.plant.tilt_target_rad()
+        self._tilt_joint = self.plant.config.tilt_joint
+        self._start_b_deg = config.robot.start_pose[4]  # the robot's B at plant tilt 0
         self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
         self._schedule = FaultSchedule(config.faults.ft)
         self.truth: list[tuple[float, GroundTruth]] = []
@@ -237,7 +244,11 @@ class Cell:
     def _step(self) -> None:
         with self._lock:
             target = self._servos.at(self.now_s())
-            self.plant.command_flange(target, self._yaw_rad if self._yaw_joint else None)
+            self.plant.command_flange(
+                target,
+                self._yaw_rad if self._yaw_joint else None,
+                self._tilt_rad if self._tilt_joint else None,
+            )
             self.plant.step()
             self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
             truth = self.plant.ground_truth()
@@ -313,15 +324,18 @@ class Cell:
         base = self.config.robot
         x, y, z = (1000.0 * self._target).tolist()
         a = self._start_a_deg + math.degrees(self._yaw_rad)
+        b = self._start_b_deg + math.degrees(self._tilt_rad)
         config = replace(
             base,
             address=self.config.rsi_address,
-            start_pose=(x, y, z, a, *base.start_pose[4:]),
+            start_pose=(x, y, z, a, b, base.start_pose[5]),
             time_mode=TimeMode.PACED if self.config.realtime else TimeMode.LOCKSTEP,
             faults=self.config.faults.robot if first else (),
         )
         if self._yaw_joint and base.correction_lower[3] == base.correction_upper[3] == 0.0:
-            config = _open_a(config)
+            config = _open(config, 3, YAW_CORRECTION_DEG)
+        if self._tilt_joint and base.correction_lower[4] == base.correction_upper[4] == 0.0:
+            config = _open(config, 4, TILT_CORRECTION_DEG)
         clock = None if self.config.realtime else SimulatedClock(self.now_s())
         return FakeRobot(config, on_tcp=self._on_tcp, clock=clock)
 
@@ -333,6 +347,7 @@ class Cell:
         with self._lock:
             self._servos.new_cycle(self.now_s(), self._target)
         self._yaw_rad = math.radians(pose[3] - self._start_a_deg)
+        self._tilt_rad = math.radians(pose[4] - self._start_b_deg)
         if not self.config.realtime:
             self._advance_to(time_s)
 
@@ -351,15 +366,16 @@ class Cell:
             self._stop.set()
 
 
-def _open_a(config: RobotConfig) -> RobotConfig:
-    """The robot config with RSI's A correction open for a yaw plant."""
+def _open(config: RobotConfig, axis: int, range_deg: float) -> RobotConfig:
+    """The robot config with RSI's correction of ``axis`` (3: A, 4: B) open to +-``range_deg``,
+    for a plant that turns or tilts."""
     lower, upper, monitor = (
         list(config.correction_lower),
         list(config.correction_upper),
         list(config.monitor_max),
     )
-    lower[3], upper[3] = -YAW_CORRECTION_DEG, YAW_CORRECTION_DEG
-    monitor[3] = max(monitor[3], YAW_CORRECTION_DEG + 5.0)
+    lower[axis], upper[axis] = -range_deg, range_deg
+    monitor[axis] = max(monitor[axis], range_deg + 5.0)
     return replace(
         config,
         correction_lower=_pose6(lower),

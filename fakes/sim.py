@@ -10,8 +10,10 @@
 
 :meth:`SimCell.advance_to` runs the plant to a time in its 1 ms steps and, on their own
 schedules, what the real devices would deliver: a robot cycle every ``robot_cycle_s`` (the
-sampler, as the RSI endpoint would call it, gives the flange's next target, and its A the
-tool's turn when the plant has a yaw joint), an F/T sample every
+sampler, as the RSI endpoint would call it, gives the flange's next target, its A the tool's
+turn when the plant has a yaw joint and its B the tool's tilt when it has a tilt joint; without
+the joint the angle is not followed, as a robot whose correction range for it is 0), an F/T
+sample every
 ``ft_period_s`` (the fake board's gauges with its noise, drift and quantisation, converted back
 with its calibration and tared as the driver tares at start: the driver's ``tared`` wrench),
 and, when a vision pipeline is given, a camera frame every ``camera_period_s`` rendered from the
@@ -63,7 +65,7 @@ class SimCell:
         over the cycle (:class:`~fakes.plant.motion.FineInterpolation`), as a real robot's
         drives do; False: as a step each cycle, whose ripple in |M| (83 Hz, aliased to 17 Hz
         at the 10 ms control tick) hides a sliding wire's transitions (``docs/skills.md``).
-        The tool's turn still steps.
+        The tool's turn and tilt still step.
     """
 
     def __init__(
@@ -87,7 +89,9 @@ class SimCell:
         self._servos = FineInterpolation(self._start_w_m, robot_cycle_s)
         self._fine = fine_interpolation
         self._yaw_rad = 0.0
-        self._turns = self.plant.config.yaw_joint  # the RSI's A turns the tool (or is refused)
+        self._turns = self.plant.config.yaw_joint  # the RSI's A turns the tool
+        self._tilt_rad = 0.0
+        self._tilts = self.plant.config.tilt_joint  # the RSI's B tilts it
         self._wrench_s = self.plant.wrench_sensor()
         self.sensor = FakeFtSensor(lambda: self._wrench_s.tolist(), ft, clock=self.now_s)
         self._bias = self._initial_bias()
@@ -122,7 +126,9 @@ class SimCell:
         while self.now_s() + 0.5 * self._step_s < t_s:
             self._devices_due()
             self.plant.command_flange(
-                self._servo_target_w_m(), self._yaw_rad if self._turns else None
+                self._servo_target_w_m(),
+                self._yaw_rad if self._turns else None,
+                self._tilt_rad if self._tilts else None,
             )
             self.plant.step()
             self._wrench_s = self.plant.wrench_sensor()
@@ -190,6 +196,8 @@ class SimCell:
             self._target_w_m = self._target_w_m + np.asarray(step[:3]) / 1000.0
             if self._turns:
                 self._yaw_rad += math.radians(step[3])
+            if self._tilts:
+                self._tilt_rad += math.radians(step[4])
         self._servos.new_cycle(now, self._target_w_m)
         self._done("robot", now)
 

@@ -11,7 +11,7 @@ from pydantic import ValidationError
 
 from dlod.control.clock import SimulatedClock, WallClock
 from dlod.control.sampler import MotionSampler
-from dlod.control.trajectory import LinearMove, Phase, Profile, YawMove
+from dlod.control.trajectory import LinearMove, Phase, Profile, TiltMove, YawMove
 from dlod.drivers.kuka_rsi.codec import RobState
 
 DOWN = LinearMove(direction=(0, 0, -2), speed_mm_s=10, accel_mm_s2=50, max_travel_mm=40)
@@ -38,7 +38,7 @@ def test_a_trapezoid_accelerates_cruises_and_brakes_to_its_travel():
     phases = [profile.phase(x) for x in (0.5, 1.1, 3.0, 5.1, 6.5)]
     assert phases == [Phase.WAITING, Phase.ACCELERATING, Phase.CRUISING, Phase.DECELERATING,
                       Phase.DONE]  # fmt: skip
-    assert DOWN.offset(profile, 10.0) == pytest.approx((0.0, 0.0, -40.0, 0.0))
+    assert DOWN.offset(profile, 10.0) == pytest.approx((0.0, 0.0, -40.0, 0.0, 0.0, 0.0))
 
 
 def test_a_short_move_is_a_triangle():
@@ -126,9 +126,40 @@ def test_a_clock_needs_a_period():
 def test_a_yaw_turns_by_its_signed_angle():
     turn = YawMove(angle_deg=-30, speed_deg_s=10, accel_deg_s2=20)
     profile = turn.profile(t0_s=0.0)
-    assert turn.offset(profile, profile.end_s) == pytest.approx((0.0, 0.0, 0.0, -30.0))
+    assert turn.offset(profile, profile.end_s) == pytest.approx((0.0, 0.0, 0.0, -30.0, 0.0, 0.0))
     assert turn.offset(profile, 1.0)[3] == pytest.approx(-7.5)  # 0.5 s ramp (2.5°), 0.5 s at 10
     assert profile.speed_mm_s(1.0) == pytest.approx(10.0)
+
+
+def test_a_tilt_turns_the_tool_about_its_pivot_which_stays_where_it_is():
+    pivot = np.array([114.6, 0.0, -39.8])  # an edge under the hose, from the TCP
+    tilt = TiltMove(angle_deg=7, pivot_mm=tuple(pivot), speed_deg_s=0.25, accel_deg_s2=20)
+    profile = tilt.profile(t0_s=0.0)
+    for t_s in np.linspace(0.0, profile.end_s, 9):
+        x, y, z, a, b, c = tilt.offset(profile, t_s)
+        angle = math.radians(b)  # the TCP's arm to the pivot turns with the tool, same length
+        arm = pivot - (x, y, z)
+        turned = (pivot[0] * math.cos(angle) + pivot[2] * math.sin(angle), 0.0,
+                  -pivot[0] * math.sin(angle) + pivot[2] * math.cos(angle))  # fmt: skip
+        assert arm == pytest.approx(turned, abs=1e-9)
+        assert (a, c) == (0.0, 0.0)
+    x, _, z, _, b, _ = tilt.offset(profile, profile.end_s)
+    assert b == pytest.approx(7.0)
+    assert (x, z) == pytest.approx((5.70, 13.67), abs=0.01)  # nose down about a point ahead: up
+    assert tilt.radius_mm == pytest.approx(121.3, abs=0.1)
+
+
+def test_a_tilt_spreads_its_shift_over_the_angle():
+    tilt = TiltMove(angle_deg=-10, pivot_mm=(0, 0, 0), shift_mm=(0, -2, 0), speed_deg_s=1,
+                    accel_deg_s2=10)  # fmt: skip
+    assert tilt.tcp_mm(-5.0) == pytest.approx((0.0, -1.0, 0.0))
+    assert tilt.tcp_mm(-10.0) == pytest.approx((0.0, -2.0, 0.0))
+    sampler = MotionSampler(cycle_s=0.012)
+    sampler.start(tilt)
+    steps = [sampler(RobState("1")) for _ in range(1500)]  # 18 s: the 11 s tilt and rest
+    assert np.sum(steps, axis=0) == pytest.approx((0, -2.0, 0, 0, -10.0, 0), abs=1e-9)
+    with pytest.raises(ValidationError, match="does nothing"):
+        TiltMove(angle_deg=0, pivot_mm=(0, 0, 0), speed_deg_s=1, accel_deg_s2=10)
 
 
 def test_a_zero_move_is_done_at_once():
@@ -147,7 +178,7 @@ def test_the_sampler_sends_the_profile_as_increments_one_robot_cycle_at_a_time()
     assert total == pytest.approx((0, 0, -40.0, 0, 0, 0), abs=1e-9)
     assert max(abs(s[2]) for s in steps) == pytest.approx(10.0 * 0.004, rel=1e-6)  # cruise
     assert sampler.phase is Phase.DONE
-    assert sampler.offset == pytest.approx((0.0, 0.0, -40.0, 0.0))
+    assert sampler.offset == pytest.approx((0.0, 0.0, -40.0, 0.0, 0.0, 0.0))
 
 
 def test_the_sampler_stops_with_a_ramp_and_the_next_move_starts_where_it_ended():
@@ -166,4 +197,4 @@ def test_the_sampler_stops_with_a_ramp_and_the_next_move_starts_where_it_ended()
     sampler.start(YawMove(angle_deg=10, speed_deg_s=5, accel_deg_s2=10))
     for _ in range(1000):
         sampler(rob)
-    assert sampler.offset == pytest.approx((0.0, 0.0, -(stopped_at + 0.5), 10.0))
+    assert sampler.offset == pytest.approx((0.0, 0.0, -(stopped_at + 0.5), 10.0, 0.0, 0.0))

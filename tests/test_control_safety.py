@@ -8,7 +8,7 @@ import pytest
 from pydantic import ValidationError
 
 from dlod.control.safety import ControlConfig, SafetyMonitor
-from dlod.control.trajectory import LinearMove, YawMove
+from dlod.control.trajectory import LinearMove, TiltMove, YawMove
 from dlod.errors import SafetyLimitError
 
 CONFIG = ControlConfig(
@@ -35,12 +35,12 @@ def test_a_move_within_the_limits_is_accepted():
 @pytest.mark.parametrize(
     ("changes", "start", "limit"),
     [
-        ({"speed_mm_s": 25}, (0, 0, 0, 0), "max_speed_mm_s"),
-        ({"accel_mm_s2": 900}, (0, 0, 0, 0), "max_accel_mm_s2"),
-        ({"max_travel_mm": 150}, (0, 0, 0, 0), "max_travel_mm"),
-        ({"max_travel_mm": 70}, (0, 0, 0, 0), "workspace"),  # z would reach -70
-        ({"direction": (1, 0, 0)}, (20, 0, 0, 0), "workspace"),  # x 20 -> 60
-        ({}, (0, 0, 30, 0), "workspace"),  # it starts outside
+        ({"speed_mm_s": 25}, (0, 0, 0, 0, 0, 0), "max_speed_mm_s"),
+        ({"accel_mm_s2": 900}, (0, 0, 0, 0, 0, 0), "max_accel_mm_s2"),
+        ({"max_travel_mm": 150}, (0, 0, 0, 0, 0, 0), "max_travel_mm"),
+        ({"max_travel_mm": 70}, (0, 0, 0, 0, 0, 0), "workspace"),  # z would reach -70
+        ({"direction": (1, 0, 0)}, (20, 0, 0, 0, 0, 0), "workspace"),  # x 20 -> 60
+        ({}, (0, 0, 30, 0, 0, 0), "workspace"),  # it starts outside
     ],
 )
 def test_a_move_that_breaks_a_limit_never_starts(changes, start, limit):
@@ -53,6 +53,28 @@ def test_a_move_that_breaks_a_limit_never_starts(changes, start, limit):
 def test_a_turn_too_fast_is_refused():
     with pytest.raises(SafetyLimitError, match="max_yaw_speed_deg_s"):
         MONITOR.check_move(YawMove(angle_deg=20, speed_deg_s=30, accel_deg_s2=50))
+
+
+def tilt(**changes: object) -> TiltMove:
+    base = {"angle_deg": 2, "pivot_mm": (100, 0, -40), "speed_deg_s": 1, "accel_deg_s2": 20}
+    return TiltMove.model_validate(base | changes)
+
+
+@pytest.mark.parametrize(
+    ("changes", "limit"),
+    [
+        ({"speed_deg_s": 12}, "max_tilt_speed_deg_s"),
+        ({"accel_deg_s2": 200}, "max_tilt_accel_deg_s2"),
+        ({"pivot_mm": (150, 0, -40), "speed_deg_s": 10}, "max_speed_mm_s"),  # 155 mm: 27 mm/s
+        ({"shift_mm": (40, 0, 0)}, "max_speed_mm_s"),  # 20 mm/s of shift and 1.9 of arc
+        ({"angle_deg": 10}, "workspace"),  # the TCP goes up round the pivot: z 16.8 > 10
+    ],
+)
+def test_a_tilt_is_held_to_the_turn_limits_and_its_tcp_to_the_linear_ones(changes, limit):
+    MONITOR.check_move(tilt())
+    with pytest.raises(SafetyLimitError) as refused:
+        MONITOR.check_move(tilt(**changes))
+    assert refused.value.limit == limit
 
 
 def test_each_tick_trips_on_force_moment_and_stale_devices():

@@ -61,27 +61,27 @@ def _assert_followed(run: SkillRun) -> None:
     for result, step in zip(report.steps, steps, strict=True):
         if step["skill"] == "retreat":
             continue  # a retreat goes its whole way
-        assert result.travel_mm is not None
+        assert result.travel is not None
         if step["skill"] == "move_keeping":  # it went its whole way and saw no transition
             assert result.recognised is None
-            assert result.overshoot_mm is None
-            assert result.travel_mm == pytest.approx(step["distance_mm"], abs=1e-6)
+            assert result.overshoot is None
+            assert result.travel == pytest.approx(step["distance_mm"], abs=1e-6)
             continue
-        assert result.travel_mm < step["max_travel_mm"]  # it stopped at the transition
+        assert result.travel < step["max_travel_mm"]  # it stopped at the transition
         speed = step["speed_mm_s"]
-        assert result.overshoot_mm is not None
+        assert result.overshoot is not None
         bound = speed * (wait_s + 2 * TICK_S) + speed**2 / (2 * stop_decel)
-        assert 0 < result.overshoot_mm <= bound, (result.overshoot_mm, bound)
+        assert 0 < result.overshoot <= bound, (result.overshoot, bound)
 
 
 def test_the_press_on_reproduces_the_scenarios_depth():
     # end-off-face presses 8 mm: the guarded move stops short, the move_keeping goes on
     run = asyncio.run(run_skills(scenarios()["end-off-face"]))
     first, press, _lift = run.report.steps
-    assert first.travel_mm is not None
-    assert press.travel_mm is not None
-    assert first.travel_mm < 5.0  # stopped about 2.3 mm past the touch, 2 mm down
-    assert first.travel_mm + press.travel_mm == pytest.approx(8.0, abs=0.2)
+    assert first.travel is not None
+    assert press.travel is not None
+    assert first.travel < 5.0  # stopped about 2.3 mm past the touch, 2 mm down
+    assert first.travel + press.travel == pytest.approx(8.0, abs=0.2)
 
 
 def test_the_evidence_of_a_step_holds_the_events_and_the_features_at_the_transition():
@@ -100,8 +100,8 @@ def test_evidence_that_fits_no_successor_stops_the_move():
     assert first.reason.startswith("unexpected: ")
     steps = run.task["steps"]
     assert isinstance(steps, list)
-    assert first.travel_mm is not None
-    assert first.travel_mm < steps[0]["max_travel_mm"]  # stopped, not run to its end
+    assert first.travel is not None
+    assert first.travel < steps[0]["max_travel_mm"]  # stopped, not run to its end
     assert run.cell.sampler.speed == 0.0
 
 
@@ -114,8 +114,8 @@ def test_a_transition_seen_while_keeping_a_state_stops_the_move():
     assert press.reason.startswith("E/F not kept: ")
     steps = run.task["steps"]
     assert isinstance(steps, list)
-    assert press.travel_mm is not None
-    assert press.travel_mm < steps[press.index]["distance_mm"]
+    assert press.travel is not None
+    assert press.travel < steps[press.index]["distance_mm"]
     assert press.truth == "E/F"  # a false transition: the contact held
     assert run.cell.sampler.speed == 0.0
 

@@ -20,6 +20,7 @@ from dlod.contact import (
     TransitionKind,
     parse_contact_expression,
 )
+from dlod.control.trajectory import LinearMove
 from dlod.detect.params import OscillationParams, SlopeChangeParams
 from dlod.errors import InputError, TaskFileError
 from dlod.skills.check import (
@@ -354,7 +355,8 @@ def test_detect_gives_the_detectors_parameters():
     assert config.slope == SlopeChangeParams.hose(junction_margin=3)  # follows the smoothing
     assert config.oscillation is None
     assert config.smoothing == 5
-    move = step.linear_move()  # type: ignore[union-attr]
+    move = step.motion()  # type: ignore[union-attr]
+    assert isinstance(move, LinearMove)
     assert (move.speed_mm_s, move.max_travel_mm, move.direction) == (1, 10, (0, 0, -1))
     bad = {**detect, "slope": {**slope, "k": 2}}
     assert any("detect/slope/k" in m for _, _, m in _errors(_text(_step(0, detect=bad))))

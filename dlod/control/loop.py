@@ -28,7 +28,7 @@ from typing import Protocol
 from dlod.control.clock import Clock, ClockStats, Tick
 from dlod.control.safety import SafetyMonitor, Trip
 from dlod.control.sampler import MotionSampler
-from dlod.control.trajectory import Phase, YawMove
+from dlod.control.trajectory import Phase, TiltMove, YawMove
 from dlod.drivers.stats import LatencyStats, Percentiles
 from dlod.features.stream import FeatureEvent, FeatureStream
 
@@ -191,6 +191,6 @@ class ControlLoop:
 
     def _stop_decel(self) -> float:
         config = self.safety.config
-        if isinstance(self.cell.sampler.move, YawMove):
+        if isinstance(self.cell.sampler.move, YawMove | TiltMove):
             return config.stop_decel_deg_s2
         return config.stop_decel_mm_s2

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from dlod.control.trajectory import LinearMove, Move, Offset, YawMove
+from dlod.control.trajectory import ZERO, Move, Offset, TiltMove, YawMove
 from dlod.errors import SafetyLimitError
 
 DEVICE = "control"
@@ -37,6 +37,8 @@ class ControlConfig(BaseModel):
     max_accel_mm_s2: float = Field(500.0, gt=0, le=5000)
     max_yaw_speed_deg_s: float = Field(20.0, gt=0, le=90)
     max_yaw_accel_deg_s2: float = Field(100.0, gt=0, le=1000)
+    max_tilt_speed_deg_s: float = Field(10.0, gt=0, le=90, description="B, about a pivot")
+    max_tilt_accel_deg_s2: float = Field(100.0, gt=0, le=1000)
     max_travel_mm: float = Field(300.0, gt=0, le=2000, description="any one move")
     stop_decel_mm_s2: float = Field(500.0, gt=0, le=10_000, description="the stop ramp")
     stop_decel_deg_s2: float = Field(100.0, gt=0, le=1000)
@@ -89,9 +91,10 @@ class SafetyMonitor:
     def __init__(self, config: ControlConfig) -> None:
         self.config = config
 
-    def check_move(self, move: Move, start: Offset = (0.0, 0.0, 0.0, 0.0)) -> None:
+    def check_move(self, move: Move, start: Offset = ZERO) -> None:
         """Refuse a move that breaks a limit or leaves the workspace from ``start`` (the TCP's
-        offset from the task's start).
+        offset from the task's start). A tilt's TCP, going round its pivot, is held to the
+        linear limits too.
 
         :raises ~dlod.errors.SafetyLimitError: naming the limit.
         """
@@ -100,10 +103,17 @@ class SafetyMonitor:
             self._at_most("max_yaw_speed_deg_s", move.speed_deg_s, c.max_yaw_speed_deg_s)
             self._at_most("max_yaw_accel_deg_s2", move.accel_deg_s2, c.max_yaw_accel_deg_s2)
             return
+        if isinstance(move, TiltMove):
+            self._at_most("max_tilt_speed_deg_s", move.speed_deg_s, c.max_tilt_speed_deg_s)
+            self._at_most("max_tilt_accel_deg_s2", move.accel_deg_s2, c.max_tilt_accel_deg_s2)
+            self._at_most("max_speed_mm_s", move.tcp_speed_mm_s(), c.max_speed_mm_s)
+            self._inside_box(move.path_mm(), start)
+            return
         self._at_most("max_speed_mm_s", move.speed_mm_s, c.max_speed_mm_s)
         self._at_most("max_accel_mm_s2", move.accel_mm_s2, c.max_accel_mm_s2)
         self._at_most("max_travel_mm", move.max_travel_mm, c.max_travel_mm)
-        self._inside_box(move, start)
+        end = tuple(move.max_travel_mm * c for c in move.direction)
+        self._inside_box([(0.0, 0.0, 0.0), end], start)
 
     def check(
         self,
@@ -129,13 +139,15 @@ class SafetyMonitor:
             return Trip("max_moment_nm", moment, c.max_moment_nm, t_s)
         return None
 
-    def _inside_box(self, move: LinearMove, start: Offset) -> None:
+    def _inside_box(self, path_mm: Sequence[Sequence[float]], start: Offset) -> None:
+        """Every point of ``path_mm`` (from the move's start; a straight line stays in a box if
+        both its ends do) inside the workspace."""
         low, high = self.config.workspace_min_mm, self.config.workspace_max_mm
         if low is None or high is None:
             return
-        end = [start[i] + move.max_travel_mm * move.direction[i] for i in range(3)]
-        for axis, (a, b, lo, hi) in enumerate(zip(start[:3], end, low, high, strict=True)):
-            for value in (a, b):  # a straight line stays in a box if both ends do
+        for point in path_mm:
+            for axis, (lo, hi) in enumerate(zip(low, high, strict=True)):
+                value = start[axis] + point[axis]
                 if not lo <= value <= hi:
                     name = "xyz"[axis]
                     raise SafetyLimitError(

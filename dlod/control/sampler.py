@@ -10,7 +10,7 @@
 
 The robot's packets are the robot's clock: each call (one ``<Rob>``) advances the sampler's
 time by one cycle and returns the increment from the previous target to this cycle's (relative
-mode: X, Y, Z in mm, A in deg, B and C 0). Starting, stopping or replacing a move only swaps
+mode: X, Y, Z in mm, A, B, C in deg). Starting, stopping or replacing a move only swaps
 the profile the next packet samples; the reply stays a few multiplications. Everything runs on
 the event loop (the packet handler and the control loop both), so nothing is locked.
 """
@@ -19,10 +19,9 @@ from __future__ import annotations
 
 import math
 
-from dlod.control.trajectory import Move, Offset, Phase, Profile
+from dlod.control.trajectory import ZERO, Move, Offset, Phase, Profile
 from dlod.drivers.kuka_rsi.codec import RobState
 
-ZERO: Offset = (0.0, 0.0, 0.0, 0.0)
 STOP_DECEL_FACTOR = 2.0
 """A stop ramp brakes this many times harder than the move's own acceleration by default."""
 
@@ -53,7 +52,7 @@ class MotionSampler:
             return (0.0,) * 6  # never reached: moves are validated; the endpoint refuses NaN too
         step = tuple(t - s for t, s in zip(target, self._sent, strict=True))
         self._sent = target
-        return (*step, 0.0, 0.0)
+        return step
 
     @property
     def now_s(self) -> float:
@@ -96,9 +95,9 @@ class MotionSampler:
 
     @property
     def offset(self) -> Offset:
-        """Everything sent since the sampler started: x, y, z (mm), a (deg), base frame."""
+        """Everything sent since the sampler started: x, y, z (mm), a, b, c (deg), base frame."""
         return self._sent
 
 
 def _plus(a: Offset, b: Offset) -> Offset:
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3])
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5])

@@ -1,5 +1,6 @@
 """Guarded moves as pure functions of time: a trapezoidal speed profile along a straight line
-(or about the vertical), and the controlled stop ramp that replaces its rest.
+(or about the vertical, or a tilt about a pivot), and the controlled stop ramp that replaces its
+rest.
 
 ::
 
@@ -7,12 +8,13 @@
     profile = move.profile(t0_s=0.0)
     profile.travel_mm(t_s), profile.speed_mm_s(t_s), profile.phase(t_s)
     profile = profile.stopped(t_s, decel_mm_s2=100)  # from here: a ramp to standstill
-    move.offset(profile, t_s)  # (x, y, z, a): mm, mm, mm, deg from the move's start
+    move.offset(profile, t_s)  # (x, y, z, a, b, c): mm and deg from the move's start
 
 A profile is a short tuple of segments of constant acceleration, so evaluating it is a few
 multiplications (the RSI endpoint samples it inside its packet handler). It is one distance
 over time: mm along a :class:`LinearMove`'s unit direction in the robot's base frame, or
-degrees about the base Z axis for a :class:`YawMove` (the names say mm; for a yaw read deg).
+degrees of a :class:`YawMove` (about the base Z axis) or a :class:`TiltMove` (about an axis
+parallel to the base Y axis through a pivot); the names say mm, for a turn read deg.
 Times are the sampler's clock (the robot's cycles, see :mod:`dlod.control.sampler`).
 """
 
@@ -21,6 +23,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -38,8 +41,10 @@ class Phase(enum.Enum):
     DONE = "done"  # at rest
 
 
-Offset = tuple[float, float, float, float]
-"""x, y, z (mm) and a (deg, about the base Z axis) from where a move started."""
+Offset = tuple[float, float, float, float, float, float]
+"""x, y, z (mm) and a, b, c (deg, about the base Z, Y, X axes: RSI's order) from where a move
+started."""
+ZERO: Offset = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 class LinearMove(BaseModel):
@@ -66,6 +71,13 @@ class LinearMove(BaseModel):
         """The profile's acceleration (mm/s²)."""
         return self.accel_mm_s2
 
+    @property
+    def length(self) -> float:
+        """The whole move (mm)."""
+        return self.max_travel_mm
+
+    unit: ClassVar[str] = "mm"
+
     def profile(self, t0_s: float) -> Profile:
         """The move's trapezoid, starting at ``t0_s``."""
         return Profile.start(self.max_travel_mm, self.speed_mm_s, self.accel_mm_s2, t0_s)
@@ -74,7 +86,7 @@ class LinearMove(BaseModel):
         """The TCP's displacement at ``t_s`` (no turn)."""
         s = profile.travel_mm(t_s)
         x, y, z = self.direction
-        return (s * x, s * y, s * z, 0.0)
+        return (s * x, s * y, s * z, 0.0, 0.0, 0.0)
 
 
 class YawMove(BaseModel):
@@ -93,16 +105,104 @@ class YawMove(BaseModel):
         """The profile's acceleration (deg/s²)."""
         return self.accel_deg_s2
 
+    @property
+    def length(self) -> float:
+        """The whole turn (deg, unsigned)."""
+        return abs(self.angle_deg)
+
+    unit: ClassVar[str] = "deg"
+
     def profile(self, t0_s: float) -> Profile:
         """The turn's trapezoid (in degrees, unsigned), starting at ``t0_s``."""
         return Profile.start(abs(self.angle_deg), self.speed_deg_s, self.accel_deg_s2, t0_s)
 
     def offset(self, profile: Profile, t_s: float) -> Offset:
         """The turn at ``t_s``, signed."""
-        return (0.0, 0.0, 0.0, math.copysign(profile.travel_mm(t_s), self.angle_deg))
+        return (0.0, 0.0, 0.0, math.copysign(profile.travel_mm(t_s), self.angle_deg), 0.0, 0.0)
 
 
-Move = LinearMove | YawMove
+PATH_POINTS = 32
+
+
+class TiltMove(BaseModel):
+    """A tilt of the tool about an axis parallel to the base Y axis (RSI's B) through a pivot.
+
+    The TCP goes round the pivot on an arc, and the tool turns with it: B and the translation
+    that keeps the pivot fixed together, so a tilt about a contact point turns the DLO about
+    that point. ``shift_mm`` adds a straight move spread over the tilt in proportion to the
+    angle (a tilt while sliding sideways). Right-handed about +Y: a positive tilt turns a DLO
+    that leaves the gripper along +X down.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    angle_deg: float = Field(ge=-90, le=90, description="signed, about +Y; not 0")
+    pivot_mm: Vector3 = Field(description="the axis's point, from the TCP at the start, base frame")
+    shift_mm: Vector3 = Field((0.0, 0.0, 0.0), description="a straight move over the whole tilt")
+    speed_deg_s: float = Field(gt=0, le=90, description="cruise angular speed")
+    accel_deg_s2: float = Field(gt=0, le=1000, description="acceleration and planned braking")
+
+    @field_validator("angle_deg")
+    @classmethod
+    def _tilts(cls, angle_deg: float) -> float:
+        if angle_deg == 0:
+            raise ValueError("a tilt of 0 deg does nothing")
+        return angle_deg
+
+    @property
+    def accel(self) -> float:
+        """The profile's acceleration (deg/s²)."""
+        return self.accel_deg_s2
+
+    @property
+    def length(self) -> float:
+        """The whole tilt (deg, unsigned)."""
+        return abs(self.angle_deg)
+
+    unit: ClassVar[str] = "deg"
+
+    def profile(self, t0_s: float) -> Profile:
+        """The tilt's trapezoid (in degrees, unsigned), starting at ``t0_s``."""
+        return Profile.start(abs(self.angle_deg), self.speed_deg_s, self.accel_deg_s2, t0_s)
+
+    def offset(self, profile: Profile, t_s: float) -> Offset:
+        """The TCP's displacement and the tilt (b) at ``t_s``."""
+        b_deg = math.copysign(profile.travel_mm(t_s), self.angle_deg)
+        x, y, z = self.tcp_mm(b_deg)
+        return (x, y, z, 0.0, b_deg, 0.0)
+
+    def tcp_mm(self, b_deg: float) -> Vector3:
+        """Where the TCP is after tilting ``b_deg`` of the move (mm from its start)."""
+        b = math.radians(b_deg)
+        px, _, pz = self.pivot_mm  # the axis is parallel to Y: y plays no part
+        share = b_deg / self.angle_deg
+        sx, sy, sz = (share * c for c in self.shift_mm)
+        # p + Ry(b) (0 - p), Ry(b): x' = x cos b + z sin b, z' = -x sin b + z cos b
+        x = px - (px * math.cos(b) + pz * math.sin(b))
+        z = pz - (-px * math.sin(b) + pz * math.cos(b))
+        return (x + sx, sy, z + sz)
+
+    def path_mm(self) -> list[Vector3]:
+        """The TCP's arc from the start, a point every degree or closer (at least
+        ``PATH_POINTS``): the chord between two bulges at most 0.01 mm from the arc at a radius
+        of 300 mm."""
+        steps = max(PATH_POINTS, math.ceil(self.length))
+        return [self.tcp_mm(self.angle_deg * k / steps) for k in range(steps + 1)]
+
+    @property
+    def radius_mm(self) -> float:
+        """The TCP's distance from the axis (its arc's radius)."""
+        return math.hypot(self.pivot_mm[0], self.pivot_mm[2])
+
+    def tcp_speed_mm_s(self) -> float:
+        """The TCP's speed at the cruise angular speed, at most (the arc's plus the shift's)."""
+        arc = math.radians(self.speed_deg_s) * self.radius_mm
+        shift = math.sqrt(sum(c * c for c in self.shift_mm)) * self.speed_deg_s / self.length
+        return arc + shift
+
+
+Move = LinearMove | YawMove | TiltMove
+"""Any move the sampler runs; ``length`` and ``unit`` say how far, in mm or deg."""
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dlod.control.loop import TickContext
+from dlod.control.trajectory import ZERO, Offset
 from dlod.record.messages import (
     detector_message,
     event_message,
@@ -73,7 +74,7 @@ class TickRecorder:
         self._frame_t = -math.inf
         self._last_t: dict[str, float] = dict.fromkeys(self.features, -math.inf)
         self._last_truth: tuple[str, tuple[str, ...]] | None = None
-        self._previous_offset = (0.0, 0.0, 0.0, 0.0)
+        self._previous_offset: Offset = ZERO
 
     def __call__(self, context: TickContext) -> None:
         now = context.now_s
@@ -84,8 +85,7 @@ class TickRecorder:
         offset = context.sampler.offset
         step = tuple(b - a for a, b in zip(self._previous_offset, offset, strict=True))
         self._previous_offset = offset
-        commanded = (*offset, 0.0, 0.0)
-        self.recorder.record(POSE, now, pose_message(None, commanded, (*step, 0.0, 0.0)))
+        self.recorder.record(POSE, now, pose_message(None, offset, step))
         wrench = self._wrench() if self._wrench is not None else None
         if wrench is not None:
             self.recorder.record(WRENCH, now, wrench_message(wrench, wrench))

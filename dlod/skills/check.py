@@ -73,6 +73,7 @@ from dlod.skills.task import (
     Retreat,
     Rotate,
     TaskFile,
+    Tilt,
     WaitStable,
     step_label,
 )
@@ -555,14 +556,17 @@ class _Checker:
         label = step_label(index, step)
         if isinstance(step, EstablishContact | MoveUntil | Retreat | MoveKeeping):
             fixed = isinstance(step, Retreat | MoveKeeping)
-            travel = _travel_mm(step)
-            travel_key = "distance_mm" if fixed else "max_travel_mm"
-            self._speed(label, (*at, "speed_mm_s"), step.speed_mm_s, step.direction)
-            self._travel(label, (*at, travel_key), travel, step.direction)
+            travel = step.travel
+            if step.tilt is not None:
+                self._tilt(label, (*at, "tilt"), step.tilt, motion, exact=fixed)
+            elif step.direction is not None and step.speed_mm_s is not None:
+                travel_key = "distance_mm" if fixed else "max_travel_mm"
+                self._speed(label, (*at, "speed_mm_s"), step.speed_mm_s, step.direction)
+                self._travel(label, (*at, travel_key), travel, step.direction)
+                exceeded = motion.move(step.direction, travel, exact=fixed)
+                self._total(label, at, motion, exceeded)
             if step.detect is not None:
                 self._detection(label, (*at, "detect"), step, travel)
-            exceeded = motion.move(step.direction, travel, exact=fixed)
-            self._total(label, at, motion, exceeded)
         elif isinstance(step, Rotate):
             self._rotation(label, at, step, motion)
         elif isinstance(step, WaitStable):
@@ -662,28 +666,36 @@ class _Checker:
             self._warning(
                 (*at, "preset"), f"{label}: the {detect.preset} preset on a {material} workpiece"
             )
-        key = "distance_mm" if isinstance(step, Retreat | MoveKeeping) else "max_travel_mm"
-        if detect.start_after_mm >= travel:
+        fixed = isinstance(step, Retreat | MoveKeeping)
+        if step.tilt is not None:
+            key, unit, start_key = "tilt/angle_deg", "deg", "start_after_deg"
+            speed, accel = step.tilt.speed_deg_s, step.tilt.accel_deg_s2
+        else:
+            key = "distance_mm" if fixed else "max_travel_mm"
+            unit, start_key = "mm", "start_after_mm"
+            speed, accel = step.speed_mm_s or 0.0, step.accel_mm_s2
+        start_after = getattr(detect, start_key)
+        if start_after >= travel:
             self._warning(
-                (*at, "start_after_mm"),
-                f"{label}: start_after_mm {detect.start_after_mm:g} mm is not less than {key} "
-                f"{travel:g} mm: detection never starts",
+                (*at, start_key),
+                f"{label}: {start_key} {start_after:g} {unit} is not less than {key} "
+                f"{travel:g} {unit}: detection never starts",
             )
             return
-        ramp_mm = step.speed_mm_s**2 / (2 * step.accel_mm_s2)
-        if 2 * ramp_mm >= travel:
+        ramp = speed**2 / (2 * accel)
+        if 2 * ramp >= travel:
             self._warning(
                 at,
-                f"{label}: the move never reaches its cruise speed ({key} {travel:g} mm, "
-                f"{ramp_mm:.3g} mm to accelerate and as much to brake): detection, which waits "
+                f"{label}: the move never reaches its cruise speed ({key} {travel:g} {unit}, "
+                f"{ramp:.3g} {unit} to accelerate and as much to brake): detection, which waits "
                 "for it, never starts",
             )
             return
-        if detect.start_after_mm >= travel - ramp_mm:
+        if start_after >= travel - ramp:
             self._warning(
-                (*at, "start_after_mm"),
-                f"{label}: start_after_mm {detect.start_after_mm:g} mm is where the move brakes "
-                f"already ({travel - ramp_mm:.4g} mm): detection never starts",
+                (*at, start_key),
+                f"{label}: {start_key} {start_after:g} {unit} is where the move brakes "
+                f"already ({travel - ramp:.4g} {unit}): detection never starts",
             )
             return
         slope = (
@@ -692,7 +704,7 @@ class _Checker:
             else detect.detector_config().slope
         )
         if slope is not None:
-            moving_s = step.speed_mm_s / step.accel_mm_s2 + (travel - 2 * ramp_mm) / step.speed_mm_s
+            moving_s = speed / accel + (travel - 2 * ramp) / speed
             if slope.warm_up * CONTROL_PERIOD_S > moving_s:
                 self._warning(
                     at,
@@ -734,36 +746,65 @@ class _Checker:
             )
 
     def _rotation(self, label: str, at: Pointer, step: Rotate, motion: _Motion) -> None:
+        self._turn(label, at, _Turn("A", step.angle_deg, step.speed_deg_s, "max_yaw_speed_deg_s"))
+        motion.angles["A"] += step.angle_deg
+        self._turns_total(label, (*at, "angle_deg"), motion, "A")
+
+    def _tilt(self, label: str, at: Pointer, tilt: Tilt, motion: _Motion, *, exact: bool) -> None:
+        self._turn(label, at, _Turn("B", tilt.angle_deg, tilt.speed_deg_s, "max_tilt_speed_deg_s"))
+        move = tilt.tilt_move()
+        self._within(
+            label,
+            (*at, "speed_deg_s"),
+            _Limit(move.tcp_speed_mm_s(), "mm/s", "max_speed_mm_s"),
+            None,
+            "",
+            (0.0, 0.0, 1.0),
+        )
+        motion.angles["B"] += tilt.angle_deg if exact else 0.0
+        motion.swing_deg["B"] += 0.0 if exact else abs(tilt.angle_deg)
+        self._turns_total(label, (*at, "angle_deg"), motion, "B")
+        exceeded = motion.path(move.path_mm(), exact=exact)
+        self._total(label, at, motion, exceeded)
+
+    def _turn(self, label: str, at: Pointer, turn: _Turn) -> None:
+        """A turn's speed against the cell's [control] and RSI limits, its angle against RSI's
+        total correction."""
         cell = self.cell
-        motion.angle_deg += step.angle_deg
         if cell is None:
             return
         control = cell.control
-        if control is not None and step.speed_deg_s > control.max_yaw_speed_deg_s:
+        allowed = getattr(control, turn.control_key) if control is not None else None
+        if allowed is not None and turn.speed_deg_s > allowed:
             self._error(
                 (*at, "speed_deg_s"),
-                f"{label}: {step.speed_deg_s:g} deg/s is above the cell's [control] "
-                f"max_yaw_speed_deg_s {control.max_yaw_speed_deg_s:g}",
+                f"{label}: {turn.speed_deg_s:g} deg/s is above the cell's [control] "
+                f"{turn.control_key} {allowed:g}",
             )
-        if cell.max_speed_deg_s is not None and step.speed_deg_s > cell.max_speed_deg_s:
+        if cell.max_speed_deg_s is not None and turn.speed_deg_s > cell.max_speed_deg_s:
             self._error(
                 (*at, "speed_deg_s"),
-                f"{label}: {step.speed_deg_s:g} deg/s is above the cell's "
+                f"{label}: {turn.speed_deg_s:g} deg/s is above the cell's "
                 f"{cell.max_speed_deg_s:.4g} deg/s ({cell.source}: max_step_deg per cycle_ms)",
             )
-        if cell.max_total_deg is None:
-            return
-        if abs(step.angle_deg) > cell.max_total_deg:
+        if cell.max_total_deg is not None and abs(turn.angle_deg) > cell.max_total_deg:
             self._error(
                 (*at, "angle_deg"),
-                f"{label}: {step.angle_deg:g} deg is more than the cell's {cell.max_total_deg:g} "
-                f"deg ({cell.source}: max_total_deg)",
+                f"{label}: {turn.angle_deg:g} deg is more than the cell's {cell.max_total_deg:g} "
+                f"deg of {turn.axis} ({cell.source}: max_total_deg)",
             )
-        elif abs(motion.angle_deg) > cell.max_total_deg and not motion.warned_angle:
-            motion.warned_angle = True
+
+    def _turns_total(self, label: str, at: Pointer, motion: _Motion, axis: str) -> None:
+        """Warn once per axis when the turns add up to more than RSI's total correction."""
+        cell = self.cell
+        if cell is None or cell.max_total_deg is None or axis in motion.warned_angle:
+            return
+        reach = abs(motion.angles[axis]) + motion.swing_deg[axis]
+        if reach > cell.max_total_deg:
+            motion.warned_angle.add(axis)
             self._warning(
-                (*at, "angle_deg"),
-                f"{label}: the turns add up to {motion.angle_deg:g} deg from the start pose, "
+                at,
+                f"{label}: the turns of {axis} may add up to {reach:g} deg from the start pose, "
                 f"more than the cell's {cell.max_total_deg:g} deg ({cell.source}: "
                 "max_total_deg), if the task runs as one RSI session",
             )
@@ -791,11 +832,14 @@ class _Checker:
         self.findings.append(Finding(Severity.WARNING, at, message))
 
 
-def _travel_mm(step: EstablishContact | MoveUntil | Retreat | MoveKeeping) -> float:
-    """How far the move goes: its distance, or at most its max_travel_mm."""
-    if isinstance(step, Retreat | MoveKeeping):
-        return step.distance_mm
-    return step.max_travel_mm
+@dataclass(frozen=True)
+class _Turn:
+    """A turn of one of RSI's angles (A: about Z, B: about Y) and its [control] speed limit."""
+
+    axis: str
+    angle_deg: float
+    speed_deg_s: float
+    control_key: str
 
 
 def _skill_rule(step: AnyStep, change: _Change) -> str | None:
@@ -844,9 +888,11 @@ class _Motion:
 
     low: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     high: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    angle_deg: float = 0.0
+    angles: dict[str, float] = field(default_factory=lambda: {"A": 0.0, "B": 0.0})
+    swing_deg: dict[str, float] = field(default_factory=lambda: {"A": 0.0, "B": 0.0})
+    """How much more a guarded tilt may have turned (it stops anywhere up to its angle)."""
     warned: set[int] = field(default_factory=set)
-    warned_angle: bool = False
+    warned_angle: set[str] = field(default_factory=set)
 
     def move(
         self, direction: tuple[float, float, float], travel: float, *, exact: bool
@@ -864,6 +910,20 @@ class _Motion:
             else:
                 self.low[axis] += min(0.0, delta)
                 self.high[axis] += max(0.0, delta)
+        return moved
+
+    def path(self, points_mm: Sequence[Sequence[float]], *, exact: bool) -> list[int]:
+        """Add a move along ``points_mm`` (from where it starts; it may stop anywhere along it
+        unless ``exact``, which ends at its last point); the axes it moved on."""
+        moved = [axis for axis in range(3) if any(p[axis] != 0 for p in points_mm)]
+        for axis in moved:
+            values = [p[axis] for p in points_mm]
+            if exact:
+                self.low[axis] += values[-1]
+                self.high[axis] += values[-1]
+            else:
+                self.low[axis] += min(0.0, *values)
+                self.high[axis] += max(0.0, *values)
         return moved
 
     def reach_mm(self, axis: int) -> float:

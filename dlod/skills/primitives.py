@@ -3,11 +3,12 @@
 Each is a :class:`~dlod.control.loop.Skill` the control loop runs one tick at a time:
 
 - :class:`GuardedMove` (``establish_contact``, ``move_until``, ``retreat``, ``move_keeping``): a
-  linear move whose detectors run only while it cruises and after ``start_after_mm`` (paper
-  5.2); each tick's events go to state recognition, and the move stops with a ramp at the
-  recognised transition to E. A transition to anything else, or evidence that fits nothing,
-  stops it too (failed); so does reaching ``max_travel_mm`` without E. A retreat always moves
-  its whole distance; a move_keeping moves its whole distance unless any transition is seen.
+  linear move, or a tilt about a pivot, whose detectors run only while it cruises and after
+  ``start_after_mm`` (``_deg``) (paper 5.2); each tick's events go to state recognition, and
+  the move stops with a ramp at the recognised transition to E. A transition to anything else,
+  or evidence that fits nothing, stops it too (failed); so does reaching its end without E. A
+  retreat always moves its whole distance; a move_keeping moves its whole distance unless any
+  transition is seen.
 - :class:`Turn` (``rotate``): a turn about the base Z axis, no detection.
 - :class:`WaitStable` (``wait_stable``): no motion; done when every listed feature stayed within
   its band for ``settle_s``.
@@ -27,7 +28,7 @@ from dataclasses import dataclass, field
 from dlod.contact import ContactState
 from dlod.control.loop import Outcome, TickContext
 from dlod.control.safety import SafetyMonitor
-from dlod.control.trajectory import LinearMove, Phase, Profile, YawMove
+from dlod.control.trajectory import ZERO, LinearMove, Offset, Phase, Profile, TiltMove, YawMove
 from dlod.features.stream import FeatureEvent
 from dlod.skills.recognition import Recognition, RecognitionStatus, Recognizer
 
@@ -65,12 +66,13 @@ class Evidence:
     recognition: Recognition | None = None
     detected_s: float | None = None  # when the transition was recognised
     change_s: float | None = None  # when it happened, by the detectors
-    travel_at_change_mm: float | None = None
+    travel_at_change: float | None = None  # in the move's unit
     features: dict[str, float] = field(default_factory=dict)  # at the recognition
 
 
 class GuardedMove:
-    """A linear move that ends at its transition (see the module docstring).
+    """A linear move or a tilt that ends at its transition (see the module docstring); its
+    travel, overshoot and ``start_after`` are in the move's ``unit`` (mm, or deg for a tilt).
 
     :param ends: what ends the move (:class:`MoveEnd`): its transition (the default), its
         distance (a retreat, reporting what it sees), or its distance unless the state changes
@@ -80,16 +82,16 @@ class GuardedMove:
     def __init__(
         self,
         name: str,
-        move: LinearMove,
+        move: LinearMove | TiltMove,
         transition: Transition,
         recognizer: Recognizer | None,
         safety: SafetyMonitor,
         *,
         features: Sequence[str] = (),
-        start_after_mm: float = 0.0,
+        start_after: float = 0.0,
         timeout_s: float | None = None,
         ends: MoveEnd = MoveEnd.TRANSITION,
-        start_offset: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+        start_offset: Offset = ZERO,
     ) -> None:
         self.name = name
         self.move = move
@@ -97,7 +99,7 @@ class GuardedMove:
         self.recognizer = recognizer
         self.safety = safety
         self.features = tuple(features)
-        self.start_after_mm = start_after_mm
+        self.start_after = start_after
         self.timeout_s = timeout_s
         self.ends = ends
         self.start_offset = start_offset
@@ -131,11 +133,14 @@ class GuardedMove:
             if outcome is not None:
                 return self._stop(outcome, context)
         if sampler.phase is Phase.DONE:
+            unit = self.move.unit
             if self.ends is MoveEnd.TRANSITION:
-                travel = self.move.max_travel_mm
-                return self._done(False, f"no transition within {travel:g} mm", context)
+                return self._done(
+                    False, f"no transition within {self.move.length:g} {unit}", context
+                )
             kept = f" keeping {self.transition.source}" if self.ends is MoveEnd.KEEP else ""
-            return self._done(True, f"moved {sampler.travel:.2f} mm{kept}", context)
+            went = "tilted" if isinstance(self.move, TiltMove) else "moved"
+            return self._done(True, f"{went} {sampler.travel:.2f} {unit}{kept}", context)
         if self.timeout_s is not None and context.now_s - self._started_s > self.timeout_s:
             return self._stop(Outcome(False, f"timeout after {self.timeout_s:g} s"), context)
         return None
@@ -143,7 +148,7 @@ class GuardedMove:
     def _gated(self, context: TickContext) -> list[FeatureEvent]:
         """This tick's events while detection is on; detectors restart when it comes on."""
         sampler = context.sampler
-        on = sampler.phase is Phase.CRUISING and sampler.travel >= self.start_after_mm
+        on = sampler.phase is Phase.CRUISING and sampler.travel >= self.start_after
         if on and not self._armed:
             self._armed = True
             for feature in self.features:
@@ -162,7 +167,7 @@ class GuardedMove:
         self.evidence.recognition = found
         self.evidence.detected_s = context.now_s
         self.evidence.change_s = found.change_t_s
-        self.evidence.travel_at_change_mm = self._travel_at(found.change_t_s)
+        self.evidence.travel_at_change = self._travel_at(found.change_t_s)
         self.evidence.features = self._features(context)
         if self.ends is MoveEnd.DISTANCE:
             return None  # a retreat reports what it sees and goes its whole way
@@ -174,7 +179,9 @@ class GuardedMove:
     def _stop(self, outcome: Outcome, context: TickContext) -> Outcome | None:
         """Ramp down; the outcome is returned at standstill (with the overshoot)."""
         self._stopping = outcome
-        decel = self.safety.config.stop_decel_mm_s2
+        config = self.safety.config
+        tilts = isinstance(self.move, TiltMove)
+        decel = config.stop_decel_deg_s2 if tilts else config.stop_decel_mm_s2
         context.sampler.stop(decel)
         if self.recognizer is not None:
             ramp_s = context.sampler.speed / decel
@@ -185,12 +192,13 @@ class GuardedMove:
 
     def _done(self, ok: bool, reason: str, context: TickContext) -> Outcome:
         travel = context.sampler.travel
-        at_change = self.evidence.travel_at_change_mm
+        at_change = self.evidence.travel_at_change
         details: dict[str, object] = {
-            "travel_mm": travel,
+            "travel": travel,
+            "unit": self.move.unit,
             "duration_s": context.now_s - self._started_s,
             "evidence": self.evidence,
-            "overshoot_mm": None if at_change is None else travel - at_change,
+            "overshoot": None if at_change is None else travel - at_change,
         }
         return Outcome(ok, reason, details=details)
 

@@ -29,7 +29,7 @@ from dlod.contact import (
 from dlod.contact.contacts import NoContact
 from dlod.contact.ft_table import FT_TABLE, SECOND_CONTACT_TABLE
 from dlod.control.loop import ControlLoop, Outcome
-from dlod.control.trajectory import YawMove
+from dlod.control.trajectory import Offset, YawMove
 from dlod.errors import ContactExpressionError, SafetyLimitError
 from dlod.features.stream import FeatureStream
 from dlod.skills.check import alternatives, covers, one_transition
@@ -84,8 +84,9 @@ class StepResult:
     recognised: str | None = None  # the recognised state after the step
     truth: str | None = None  # the simulation's contacts at the end
     truth_at_change: str | None = None  # and where the detectors put the change
-    overshoot_mm: float | None = None  # travel after the transition until standstill
-    travel_mm: float | None = None
+    overshoot: float | None = None  # travel after the transition until standstill (unit)
+    travel: float | None = None
+    unit: str = "mm"  # of travel and overshoot: deg for a tilt
     stops_at_transition: bool = True  # False for a retreat, which goes its whole way
     duration_s: float = 0.0
     events: list[str] = field(default_factory=list)
@@ -108,9 +109,9 @@ class StepResult:
             parts.append(
                 f"truth {self.truth}" + (f" (not {self.recognised})" if self.wrong else "")
             )
-        if self.overshoot_mm is not None:
+        if self.overshoot is not None:
             what = "overshoot" if self.stops_at_transition else "went on after it"
-            parts.append(f"{what} {self.overshoot_mm:.2f} mm")
+            parts.append(f"{what} {self.overshoot:.2f} {self.unit}")
         parts.append(f"{self.duration_s:.1f} s")
         if not self.ok:
             parts.append(self.reason)
@@ -284,21 +285,22 @@ class TaskRunner:
             recognizer = Recognizer(sensors, config=config)
         return GuardedMove(
             label,
-            step.linear_move(),
+            step.motion(),
             transition or Transition(ContactState.N, frozenset()),
             recognizer,
             safety,
             features=features,
-            start_after_mm=detect.start_after_mm if detect is not None else 0.0,
+            start_after=_start_after(detect, step.unit),
             timeout_s=step.timeout_s,
             ends=_ends(step),
             start_offset=self._offset(),
         )
 
-    def _offset(self) -> tuple[float, float, float, float]:
+    def _offset(self) -> Offset:
         """Where the TCP is from the task's start (mm, deg)."""
         now, start = self.loop.cell.sampler.offset, self._start
-        return (now[0] - start[0], now[1] - start[1], now[2] - start[2], now[3] - start[3])
+        x, y, z, a, b, c = (n - s for n, s in zip(now, start, strict=True))
+        return (x, y, z, a, b, c)
 
     def _sensors(
         self, features: Sequence[str], *, second_contact: bool = False, detect: Detect | None = None
@@ -338,8 +340,9 @@ class TaskRunner:
             ok=outcome.ok,
             reason=outcome.reason,
             duration_s=_float(details.get("duration_s")) or 0.0,
-            travel_mm=_float(details.get("travel_mm")),
-            overshoot_mm=_float(details.get("overshoot_mm")),
+            travel=_float(details.get("travel")),
+            overshoot=_float(details.get("overshoot")),
+            unit=str(details.get("unit", "mm")),
             stops_at_transition=not isinstance(step, Retreat),
         )
         if isinstance(evidence, Evidence):
@@ -363,6 +366,13 @@ class TaskRunner:
             if not self.stream.taring:
                 return
             await self.loop.idle_tick()
+
+
+def _start_after(detect: Detect | None, unit: str) -> float:
+    """Where detection starts along the move, in its unit."""
+    if detect is None:
+        return 0.0
+    return detect.start_after_deg if unit == "deg" else detect.start_after_mm
 
 
 def _float(value: object) -> float | None:

@@ -39,7 +39,7 @@ from __future__ import annotations
 import difflib
 import itertools
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, ClassVar, Literal, Self
 
 from pydantic import (
     AfterValidator,
@@ -56,7 +56,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from dlod.contact import ContactExpression, NoContact, parse_contact_expression
-from dlod.control.trajectory import LinearMove
+from dlod.control.trajectory import LinearMove, TiltMove
 from dlod.detect.config import DetectorConfig, load_detector_config
 from dlod.detect.params import MAX_WINDOW, OscillationParams, SlopeChangeParams
 from dlod.errors import ConfigError, ContactExpressionError
@@ -71,6 +71,9 @@ MAX_ACCEL_MM_S2 = 2000.0
 MAX_TRAVEL_MM = 1000.0
 """Longer than any single guarded move in a cell the size of a KUKA KR 15's reach."""
 MAX_ANGLE_DEG = 180.0
+MAX_TILT_DEG = 90.0
+MAX_PIVOT_MM = 2000.0
+"""A pivot farther than 2 m from the TCP is outside the cell: a straight move, not a tilt."""
 MAX_SPEED_DEG_S = 90.0
 MAX_ACCEL_DEG_S2 = 1000.0
 MAX_STEP_S = 600.0
@@ -183,6 +186,7 @@ Direction = Annotated[tuple[float, float, float], AfterValidator(_unit_vector)]
 """[x, y, z] in the robot's base frame; normalised on validation (any length but zero)."""
 
 SpeedMmS = Annotated[float, Field(gt=0, le=MAX_SPEED_MM_S)]
+PivotMm = Annotated[float, Field(ge=-MAX_PIVOT_MM, le=MAX_PIVOT_MM)]
 AccelMmS2 = Annotated[float, Field(gt=0, le=MAX_ACCEL_MM_S2)]
 TravelMm = Annotated[float, Field(gt=0, le=MAX_TRAVEL_MM)]
 Seconds = Annotated[float, Field(gt=0, le=MAX_STEP_S)]
@@ -205,6 +209,8 @@ class Detect(_Model):
     """mm of travel along the move before detection starts (paper 5.2: detection only where the
     transition is expected, never while starting or stopping). Detection also waits for the
     move to reach its cruise speed."""
+    start_after_deg: float = Field(0.0, ge=0, le=MAX_TILT_DEG)
+    """deg of a tilt before detection starts: ``start_after_mm`` for a step that tilts."""
     preset: Literal["derived", "hose", "ruler"] | None = None
     """``derived``: the F/T detectors the F/T signature table was derived with, for the
     workpiece's material (``dlod.skills.recognition.FT_DETECTION``; on ``ft.M_abs`` and
@@ -244,35 +250,136 @@ class Detect(_Model):
         return DetectorConfig(slope, self.oscillation, self.smoothing)
 
 
-class _GuardedMove(_Model):
-    """The fields of a guarded linear move until a transition to E (establish_contact,
-    move_until)."""
+class Tilt(_Model):
+    """A tilt of the tool about an axis parallel to the base Y axis (RSI's B) through a pivot,
+    as a step's motion instead of a straight line: the TCP goes round the pivot and the tool
+    turns with it, so the DLO turns about the pivot (a contact, to tilt about it)."""
+
+    angle_deg: float = Field(ge=-MAX_TILT_DEG, le=MAX_TILT_DEG)
+    """deg about +Y, right-handed: positive turns a DLO that leaves the gripper along +X down.
+    Not 0. The most a guarded step tilts (it ends at its transition), a fixed step's whole
+    tilt."""
+    pivot_mm: tuple[PivotMm, PivotMm, PivotMm]
+    """mm: a point of the axis, from the TCP where the step starts, base frame."""
+    shift_mm: tuple[PivotMm, PivotMm, PivotMm] = (0.0, 0.0, 0.0)
+    """mm: a straight move of the TCP over the whole tilt, in proportion to the angle, base
+    frame (a tilt while sliding sideways)."""
+    speed_deg_s: float = Field(gt=0, le=MAX_SPEED_DEG_S)
+    """deg/s: cruise angular speed."""
+    accel_deg_s2: float = Field(DEFAULT_ACCEL_DEG_S2, gt=0, le=MAX_ACCEL_DEG_S2)
+    """deg/s²: angular acceleration and planned braking."""
+
+    @field_validator("angle_deg")
+    @classmethod
+    def _tilts(cls, angle_deg: float) -> float:
+        if angle_deg == 0:
+            raise ValueError("angle_deg is 0: the step would do nothing")
+        return angle_deg
+
+    def tilt_move(self) -> TiltMove:
+        """The move the sampler runs."""
+        return TiltMove(
+            angle_deg=self.angle_deg,
+            pivot_mm=self.pivot_mm,
+            shift_mm=self.shift_mm,
+            speed_deg_s=self.speed_deg_s,
+            accel_deg_s2=self.accel_deg_s2,
+        )
+
+
+class _Motion(_Model):
+    """A step that moves along a straight line, or tilts (``tilt``): one or the other."""
+
+    model_config = ConfigDict(json_schema_extra=lambda schema: _one_motion_schema(schema))
 
     name: StepName | None = None
     """For reports and the log; unique within the task."""
-    direction: Direction
-    """Unit vector, base frame."""
-    speed_mm_s: SpeedMmS
+    direction: Direction | None = None
+    """Unit vector, base frame (a straight move; not with ``tilt``)."""
+    speed_mm_s: SpeedMmS | None = None
     """mm/s: cruise speed along ``direction``."""
     accel_mm_s2: AccelMmS2 = DEFAULT_ACCEL_MM_S2
     """mm/s²: acceleration at the start and braking at the planned end."""
-    max_travel_mm: TravelMm
-    """mm along ``direction``: the move ends here at the latest (a failed step if E is not
-    reached by then)."""
-    detect: Detect
-    expect: ContactExpr
-    """The final state E, e.g. ``E/E1`` or ``E/E1 & (E/E2 | E/E3)``."""
+    tilt: Tilt | None = None
+    """Tilt about a pivot instead of moving straight (then no ``direction``, speeds or
+    distances in mm)."""
     timeout_s: Seconds | None = None
     """s: the step fails after this; None: the runner bounds it by the move's duration."""
 
-    def linear_move(self) -> LinearMove:
-        """The guarded move (direction, speed, acceleration, travel)."""
+    _STRAIGHT: ClassVar[tuple[str, ...]] = ("direction", "speed_mm_s")
+
+    @model_validator(mode="after")
+    def _one_motion(self) -> Self:
+        straight = (*self._STRAIGHT, "accel_mm_s2")
+        if self.tilt is not None:
+            given = [key for key in straight if key in self.model_fields_set]
+            if given:
+                raise ValueError(f"a step with tilt moves by it: no {', '.join(given)}")
+        else:
+            missing = [key for key in self._STRAIGHT if getattr(self, key) is None]
+            if missing:
+                raise ValueError(f"a straight move needs {', '.join(missing)} (or give tilt)")
+        detect = getattr(self, "detect", None)
+        if isinstance(detect, Detect):
+            if self.tilt is not None and detect.start_after_mm:
+                raise ValueError("a tilt's detection starts after start_after_deg")
+            if self.tilt is None and detect.start_after_deg:
+                raise ValueError(
+                    "a straight move's detection starts after start_after_mm, not _deg"
+                )
+        return self
+
+    @property
+    def unit(self) -> str:
+        """The unit of the step's travel: mm, or deg for a tilt."""
+        return "deg" if self.tilt is not None else "mm"
+
+    def _straight(self, travel_mm: float | None) -> LinearMove:
+        if self.direction is None or self.speed_mm_s is None or travel_mm is None:
+            raise ValueError("not a straight move")  # the validator has made sure it is one
         return LinearMove(
             direction=self.direction,
             speed_mm_s=self.speed_mm_s,
             accel_mm_s2=self.accel_mm_s2,
-            max_travel_mm=self.max_travel_mm,
+            max_travel_mm=travel_mm,
         )
+
+
+def _one_motion_schema(schema: dict[str, Any]) -> None:
+    """The JSON Schema of a step: a straight move's keys, or ``tilt``."""
+    properties = schema.get("properties", {})
+    straight = [key for key in ("direction", "speed_mm_s") if key in properties]
+    travel = "distance_mm" if "distance_mm" in properties else "max_travel_mm"
+    schema["oneOf"] = [
+        {"required": [*straight, travel], "not": {"required": ["tilt"]}},
+        {"required": ["tilt"]},
+    ]
+
+
+class _GuardedMove(_Motion):
+    """The fields of a guarded move until a transition to E (establish_contact, move_until)."""
+
+    max_travel_mm: TravelMm | None = None
+    """mm along ``direction``: the move ends here at the latest (a failed step if E is not
+    reached by then); a tilt's is its ``angle_deg``."""
+    detect: Detect
+    expect: ContactExpr
+    """The final state E, e.g. ``E/E1`` or ``E/E1 & (E/E2 | E/E3)``."""
+
+    _STRAIGHT: ClassVar[tuple[str, ...]] = ("direction", "speed_mm_s", "max_travel_mm")
+
+    def motion(self) -> LinearMove | TiltMove:
+        """The guarded move: straight (direction, speed, acceleration, travel) or a tilt."""
+        return (
+            self.tilt.tilt_move() if self.tilt is not None else self._straight(self.max_travel_mm)
+        )
+
+    @property
+    def travel(self) -> float:
+        """How far the move may go (mm, or deg for a tilt)."""
+        if self.tilt is not None:
+            return abs(self.tilt.angle_deg)
+        return self.max_travel_mm or 0.0
 
 
 class EstablishContact(_GuardedMove):
@@ -316,30 +423,27 @@ class Rotate(_Model):
         return angle_deg
 
 
-class _FixedMove(_Model):
-    """The fields of a linear move of a fixed distance (retreat, move_keeping)."""
+class _FixedMove(_Motion):
+    """The fields of a move of a fixed distance or tilt (retreat, move_keeping)."""
 
-    name: StepName | None = None
-    """For reports and the log; unique within the task."""
-    direction: Direction
-    """Unit vector, base frame."""
-    distance_mm: TravelMm
-    """mm along ``direction``: the whole move (it is not ended by the transition it is for)."""
-    speed_mm_s: SpeedMmS
-    """mm/s: cruise speed."""
-    accel_mm_s2: AccelMmS2 = DEFAULT_ACCEL_MM_S2
-    """mm/s²: acceleration and braking."""
-    timeout_s: Seconds | None = None
-    """s: the step fails after this; None: the runner bounds it by the move's duration."""
+    distance_mm: TravelMm | None = None
+    """mm along ``direction``: the whole move (it is not ended by the transition it is for); a
+    tilt's is its ``angle_deg``."""
 
-    def linear_move(self) -> LinearMove:
-        """The move (``max_travel_mm`` is ``distance_mm``)."""
-        return LinearMove(
-            direction=self.direction,
-            speed_mm_s=self.speed_mm_s,
-            accel_mm_s2=self.accel_mm_s2,
-            max_travel_mm=self.distance_mm,
-        )
+    _STRAIGHT: ClassVar[tuple[str, ...]] = ("direction", "speed_mm_s", "distance_mm")
+
+    def motion(self) -> LinearMove | TiltMove:
+        """The move (straight, ``max_travel_mm`` its ``distance_mm``; or the tilt)."""
+        if self.tilt is not None:
+            return self.tilt.tilt_move()
+        return self._straight(self.distance_mm)
+
+    @property
+    def travel(self) -> float:
+        """The whole move (mm, or deg for a tilt)."""
+        if self.tilt is not None:
+            return abs(self.tilt.angle_deg)
+        return self.distance_mm or 0.0
 
 
 class Retreat(_FixedMove):

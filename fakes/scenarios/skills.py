@@ -108,7 +108,7 @@ def table(runs: Sequence[SkillRun], markdown: bool = False) -> str:
                 expected,
                 (recognised or "-") if result else "not run",
                 (result.truth or "-") if result else "-",
-                f"{result.overshoot_mm:.2f}" if result and result.overshoot_mm is not None else "-",
+                f"{result.overshoot:.2f}" if result and result.overshoot is not None else "-",
                 _verdict(result, recognised) if result else "-",
             ]
             lines.append("| " + " | ".join(cells) + " |" if markdown else "  ".join(cells))
