@@ -40,9 +40,11 @@ class RsiDriver:
         self.sock.settimeout(COME_S)
         self.address = self.sock.getsockname()
 
-    def exchange(self, cycles: int, z_mm: float = 0.0, a_deg: float = 0.0) -> list[np.ndarray]:
-        """Answer ``cycles`` datagrams with RKorr Z = ``z_mm``, A = ``a_deg``; the RIst X, Y, Z
-        they carried."""
+    def exchange(
+        self, cycles: int, z_mm: float = 0.0, a_deg: float = 0.0, b_deg: float = 0.0
+    ) -> list[np.ndarray]:
+        """Answer ``cycles`` datagrams with RKorr Z = ``z_mm``, A = ``a_deg``, B = ``b_deg``;
+        the RIst X, Y, Z they carried."""
         poses = []
         for _ in range(cycles):
             data, source = self.sock.recvfrom(65535)
@@ -53,7 +55,7 @@ class RsiDriver:
                 poses.append(np.array([float(v) for v in pose.groups()]))
             reply = (
                 f'<Sen Type="ImFree"><EStr>test</EStr><RKorr X="0.0000" Y="0.0000" '
-                f'Z="{z_mm:.4f}" A="{a_deg:.4f}" B="0.0000" C="0.0000"/>'
+                f'Z="{z_mm:.4f}" A="{a_deg:.4f}" B="{b_deg:.4f}" C="0.0000"/>'
                 f"<IPOC>{ipoc[1].decode()}</IPOC></Sen>"
             )
             self.sock.sendto(reply.encode(), source)
@@ -160,6 +162,22 @@ def test_rsi_a_corrections_turn_the_tool_of_a_plant_with_a_yaw_joint(driver):
     assert cell.plant.yaw_rad() == pytest.approx(math.radians(3.0), abs=1e-4)
     assert math.degrees(math.atan2(tip[1], tip[0])) == pytest.approx(3.0, abs=1.0)  # swinging
     assert end[-1] == pytest.approx(start[0], abs=1e-3)  # it turned on the spot
+
+
+def test_rsi_b_corrections_tilt_the_tool_of_a_plant_with_a_tilt_joint(driver):
+    scenario = scenarios()["groove-insertion-tilt"]
+    config = CellConfig(scenario, driver.address, CanLink.parse("virtual:cell-tilt"), None, False)
+    with Cell(config) as cell:
+        start = driver.exchange(10)
+        before = cell.plant.dlo_points_w_m()[-1] - cell.plant.flange_w_m()
+        driver.exchange(100, b_deg=0.04)  # 4 degrees at 3.3 deg/s about the base Y axis
+        end = driver.exchange(100)
+        after = cell.plant.dlo_points_w_m()[-1] - cell.plant.flange_w_m()
+    assert cell.plant.tilt_target_rad() == pytest.approx(math.radians(4.0), abs=1e-6)
+    assert cell.plant.tilt_rad() == pytest.approx(math.radians(4.0), abs=2e-3)
+    pitch = [math.degrees(math.atan2(-v[2], v[0])) for v in (before, after)]
+    assert 1.0 < pitch[1] - pitch[0] < 4.0  # the hose's end goes down (lagging, bent)
+    assert end[-1] == pytest.approx(start[0], abs=1e-3)  # it tilted about the TCP
 
 
 def test_realtime_cell_streams_frames_and_keeps_sending(driver):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -11,7 +12,7 @@ import pytest
 from dlod.control.clock import SimulatedClock
 from dlod.control.loop import ControlLoop, Outcome, TickContext
 from dlod.control.safety import ControlConfig, SafetyMonitor
-from dlod.control.trajectory import LinearMove, Phase
+from dlod.control.trajectory import LinearMove, Move, Phase, TiltMove
 from dlod.features.stream import FeatureStream
 from dlod.skills.runner import TaskRunner
 from dlod.skills.task_file import parse_task
@@ -26,7 +27,7 @@ class MoveOnce:
 
     name = "move once"
 
-    def __init__(self, move: LinearMove) -> None:
+    def __init__(self, move: Move) -> None:
         self.move = move
         self.ticks = 0
 
@@ -50,6 +51,15 @@ def loop_on(cell: SimCell, **limits: object) -> ControlLoop:
 @pytest.fixture(scope="module")
 def scenario():
     return scenarios()["end-onto-face"]  # the wire's end is pressed onto a face after ~2 mm
+
+
+async def test_a_tilt_turns_the_simulated_tool_about_its_pivot():
+    cell = SimCell(scenarios()["groove-insertion-tilt"])  # a plant with a tilt joint
+    tilt = TiltMove(angle_deg=3, pivot_mm=(100, 0, -40), speed_deg_s=2, accel_deg_s2=20)
+    assert (await loop_on(cell).run(MoveOnce(tilt))).ok
+    assert cell.plant.tilt_target_rad() == pytest.approx(math.radians(3.0), abs=1e-9)
+    assert cell.tcp_offset_mm == pytest.approx(tilt.tcp_mm(3.0), abs=1e-9)  # round the pivot
+    assert cell.tcp_offset_mm[2] > 5.0  # nose down about a point ahead and below: up
 
 
 async def test_a_move_runs_to_its_end_at_the_control_rate(scenario):

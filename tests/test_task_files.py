@@ -20,7 +20,7 @@ from dlod.contact import (
     TransitionKind,
     parse_contact_expression,
 )
-from dlod.control.trajectory import LinearMove
+from dlod.control.trajectory import LinearMove, TiltMove
 from dlod.detect.params import OscillationParams, SlopeChangeParams
 from dlod.errors import InputError, TaskFileError
 from dlod.skills.check import (
@@ -513,10 +513,10 @@ def test_limits_above_the_cells_are_errors(tmp_path):
     assert "42.43 mm/s along x" in axis[2]
     (finding,) = _findings(_step(1, speed_mm_s=3), CellLimits("cell", devices=frozenset()))[:1]
     assert "ft.M_abs needs the cell's [ft] section" in finding[2]
-    turn = {"skill": "rotate", "angle_deg": 8, "speed_deg_s": 6}
+    turn = {"skill": "rotate", "angle_deg": 50, "speed_deg_s": 6}
     messages = [m for _, _, m in _findings(_task(steps=[*BASE["steps"], turn]), cell)]
     assert any("6 deg/s is above the cell's 4.167" in m for m in messages)
-    assert any("8 deg is more than the cell's 5 deg" in m for m in messages)
+    assert any("50 deg is more than the cell's 45 deg of A" in m for m in messages)
     own = _task(limits={"max_speed_mm_s": 0.5})
     assert "1 mm/s is above limits/max_speed_mm_s 0.5" in _findings(own)[0][2]
     strong = _findings(_task(limits={"max_force_n": 30, "max_moment_nm": 1}), cell)
@@ -529,6 +529,52 @@ def test_limits_above_the_cells_are_errors(tmp_path):
     assert any(
         "25 deg/s is above the cell's [control] max_yaw_speed_deg_s 20" in m for m in messages
     )
+
+
+_TILT = {"angle_deg": 9, "pivot_mm": [114.6, 0, -43], "speed_deg_s": 0.25}
+
+
+def test_a_step_moves_straight_or_tilts_about_its_pivot():
+    tilting = {"keep": "E/E1", "tilt": _TILT, "detect": _DETECT, "expect": "E/E1 & E/E3"}
+    step = parse_task(_text(_task(steps=[BASE["steps"][0], {"skill": "move_until", **tilting}])))
+    move = step.model.steps[1].motion()  # type: ignore[union-attr]
+    assert isinstance(move, TiltMove)
+    assert (move.angle_deg, move.pivot_mm, move.shift_mm) == (9, (114.6, 0, -43), (0, 0, 0))
+    assert step.model.steps[1].unit == "deg"  # type: ignore[union-attr]
+    both = _text(_step(1, tilt=_TILT))
+    ((line, column, message),) = _errors(both)
+    assert (line, column) == _at(both, both.index("{", both.index('"move_until"') - 20))
+    assert "a step with tilt moves by it: no direction, speed_mm_s, max_travel_mm" in message
+    neither = copy.deepcopy(BASE)
+    del neither["steps"][0]["direction"]
+    assert "a straight move needs direction (or give tilt)" in _errors(_text(neither))[0][2]
+    gated = {**tilting, "detect": {**_DETECT, "start_after_mm": 1}}
+    wrong = _text(_task(steps=[BASE["steps"][0], {"skill": "move_until", **gated}]))
+    assert "a tilt's detection starts after start_after_deg" in _errors(wrong)[0][2]
+
+
+def test_a_tilt_is_checked_against_the_cells_turn_and_tcp_limits():
+    cell = load_cell(CELL)  # 0.05 deg per 12 ms: 4.17 deg/s; 45 deg in total; 50 mm/s
+
+    def messages(**tilt: Any) -> list[str]:
+        step = {"skill": "move_until", "keep": "E/E1", "tilt": {**_TILT, **tilt}}
+        steps = [BASE["steps"][0], {**step, "detect": _DETECT, "expect": "E/E1 & E/E3"}]
+        return [m for _, _, m in _findings(_task(steps=steps), cell)]
+
+    assert messages() == []
+    assert any("12 deg/s is above the cell's [control] max_tilt_speed_deg_s 10" in m
+               for m in messages(speed_deg_s=12))  # fmt: skip
+    assert any("5 deg/s is above the cell's 4.167" in m for m in messages(speed_deg_s=5))
+    assert any("50 deg is more than the cell's 45 deg of B" in m for m in messages(angle_deg=50))
+    far = messages(pivot_mm=[1000, 0, 0], speed_deg_s=4)  # 70 mm/s round a pivot 1 m away
+    assert any("69.8132 mm/s is above the cell's [control] max_speed_mm_s 50" in m for m in far)
+    never = _task(steps=[BASE["steps"][0], {
+        "skill": "move_until", "keep": "E/E1", "tilt": _TILT, "expect": "E/E1 & E/E3",
+        "detect": {**_DETECT, "start_after_deg": 9},
+    }])  # fmt: skip
+    (finding,) = _findings(never, cell)
+    assert finding[1] == ("steps", 1, "detect", "start_after_deg")
+    assert "start_after_deg 9 deg is not less than tilt/angle_deg 9 deg" in finding[2]
 
 
 def test_gating_and_detection_windows_are_warnings():

@@ -746,12 +746,15 @@ class _Checker:
             )
 
     def _rotation(self, label: str, at: Pointer, step: Rotate, motion: _Motion) -> None:
-        self._turn(label, at, _Turn("A", step.angle_deg, step.speed_deg_s, "max_yaw_speed_deg_s"))
         motion.angles["A"] += step.angle_deg
-        self._turns_total(label, (*at, "angle_deg"), motion, "A")
+        turn = _Turn("A", step.angle_deg, step.speed_deg_s, "max_yaw_speed_deg_s")
+        self._turn(label, at, turn, motion)
 
     def _tilt(self, label: str, at: Pointer, tilt: Tilt, motion: _Motion, *, exact: bool) -> None:
-        self._turn(label, at, _Turn("B", tilt.angle_deg, tilt.speed_deg_s, "max_tilt_speed_deg_s"))
+        motion.angles["B"] += tilt.angle_deg if exact else 0.0
+        motion.swing_deg["B"] += 0.0 if exact else abs(tilt.angle_deg)
+        turn = _Turn("B", tilt.angle_deg, tilt.speed_deg_s, "max_tilt_speed_deg_s")
+        self._turn(label, at, turn, motion)
         move = tilt.tilt_move()
         self._within(
             label,
@@ -761,15 +764,12 @@ class _Checker:
             "",
             (0.0, 0.0, 1.0),
         )
-        motion.angles["B"] += tilt.angle_deg if exact else 0.0
-        motion.swing_deg["B"] += 0.0 if exact else abs(tilt.angle_deg)
-        self._turns_total(label, (*at, "angle_deg"), motion, "B")
         exceeded = motion.path(move.path_mm(), exact=exact)
         self._total(label, at, motion, exceeded)
 
-    def _turn(self, label: str, at: Pointer, turn: _Turn) -> None:
+    def _turn(self, label: str, at: Pointer, turn: _Turn, motion: _Motion) -> None:
         """A turn's speed against the cell's [control] and RSI limits, its angle against RSI's
-        total correction."""
+        total correction (and, when it is within, all turns so far)."""
         cell = self.cell
         if cell is None:
             return
@@ -793,6 +793,8 @@ class _Checker:
                 f"{label}: {turn.angle_deg:g} deg is more than the cell's {cell.max_total_deg:g} "
                 f"deg of {turn.axis} ({cell.source}: max_total_deg)",
             )
+        else:
+            self._turns_total(label, (*at, "angle_deg"), motion, turn.axis)
 
     def _turns_total(self, label: str, at: Pointer, motion: _Motion, axis: str) -> None:
         """Warn once per axis when the turns add up to more than RSI's total correction."""
