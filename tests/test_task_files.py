@@ -37,6 +37,7 @@ from dlod.skills.check import (
 )
 from dlod.skills.task import Rotate, TaskFile
 from dlod.skills.task_file import JsonSyntaxError, load_task, parse_json, parse_task
+from fakes.scenarios.groove import PAPER_SEQUENCE
 
 EXAMPLES = Path(__file__).parents[1] / "examples"
 TASKS = sorted((EXAMPLES / "tasks").glob("*.json"))
@@ -119,22 +120,33 @@ def test_every_example_validates_and_checks_clean_against_its_cell(path):
     report = check_file(path)
     assert report.cell is not None
     assert report.cell.source.endswith("cell.toml [robot]")
-    assert report.findings == []
+    blind = [("steps", 1), ("steps", 3)] if path.stem == "hose_into_groove" else []  # presses
+    assert [(f.severity, f.pointer) for f in report.findings] == [
+        (Severity.WARNING, at) for at in blind
+    ]
     again = TaskFile.model_validate_json(report.task.model.model_dump_json(by_alias=True))
     assert again == report.task.model  # expressions are written back as text that parses
 
 
-def test_the_groove_example_is_the_papers_sequence_with_a_turn():
+def test_the_groove_example_is_the_papers_sequence_with_tilts():
     task = load_task(EXAMPLES / "tasks" / "hose_into_groove.json").model
-    states = [str(task.initial_state)] + [str(s.expect) for s in task.steps]
-    assert states == ["N", "E/E1", "E/E1 & (E/E2 | E/E3)", "E/E1", "E/F1", "E/F1 & E/F2"]
+    ends = [str(s.expect) for s in task.steps if s.expect is not None]
+    assert [str(task.initial_state), *ends] == list(PAPER_SEQUENCE)
     assert [s.skill for s in task.steps] == [
         "establish_contact",
+        "move_keeping",  # press on: E1 loaded, so that tilting about it keeps it
         "move_until",
-        "rotate",
+        "move_keeping",
         "establish_contact",
         "move_until",
     ]
+    tilts = [s for s in task.steps if getattr(s, "tilt", None) is not None]
+    assert [s.name for s in tilts] == [
+        "tilt about E1 onto E3",
+        "tilt about a point behind E1",
+        "tilt down onto F2",
+    ]
+    assert task.cell.simulation == "groove-insertion-tilt"
 
 
 # -- the schema --------------------------------------------------------------------------------
@@ -472,8 +484,10 @@ def test_a_move_keeping_keeps_the_state_it_starts_in_and_has_no_expect():
     assert "E/E1 -> E/E1" in lines[1]
     with pytest.raises(TaskFileError, match="expect"):
         parse_task(_text(_task(steps=[{**keep, "detect": detect, "expect": "N"}])))
-    with pytest.raises(TaskFileError, match="detect"):
-        parse_task(_text(_task(steps=[keep])))  # a move that keeps a state watches it
+    blind = _task(steps=[BASE["steps"][0], keep, *BASE["steps"][1:]])
+    ((severity, at, message),) = _findings(blind)  # a press on that nothing watches
+    assert (severity, at) == (Severity.WARNING, ("steps", 1))
+    assert "no detect: nothing watches the state during the move" in message
 
 
 def test_an_unknown_or_ambiguous_primitive():
@@ -613,11 +627,11 @@ def test_the_total_travel_beyond_the_rsi_limit_is_a_warning():
 
 
 def test_dlod_check_exit_codes_and_messages(tmp_path, capsys):
-    good = EXAMPLES / "tasks" / "hose_into_groove.json"
+    good = EXAMPLES / "tasks" / "groove_demo.json"
     assert main(["check", str(good)]) == 0
     out, err = capsys.readouterr()
     assert err == ""
-    assert "ok: cell 'dlod-demo-cell', 5 steps, limits of" in out
+    assert "ok: cell 'dlod-demo-cell', 3 steps, limits of" in out
     assert "E/E1 -> E/E1 & (E/E2 | E/E3) keeping E/E1" in out
 
     bad = tmp_path / "bad.json"
@@ -671,7 +685,8 @@ def test_the_readme_shows_what_dlod_check_prints(capsys, monkeypatch):
     shown = readme[readme.index(command) + len(command) :].split("```")[0]
     monkeypatch.chdir(root)
     assert main(["check", "examples/tasks/hose_into_groove.json"]) == 0
-    assert capsys.readouterr().out == shown
+    printed = capsys.readouterr()
+    assert printed.err + printed.out == shown  # the findings first, then the summary
 
 
 def test_step_names_are_unique_and_any_text():

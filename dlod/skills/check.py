@@ -567,6 +567,12 @@ class _Checker:
                 self._total(label, at, motion, exceeded)
             if step.detect is not None:
                 self._detection(label, (*at, "detect"), step, travel)
+            elif isinstance(step, MoveKeeping):
+                self._warning(
+                    at,
+                    f"{label}: no detect: nothing watches the state during the move, it is "
+                    "taken as kept",
+                )
         elif isinstance(step, Rotate):
             self._rotation(label, at, step, motion)
         elif isinstance(step, WaitStable):

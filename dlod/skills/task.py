@@ -310,9 +310,10 @@ class _Motion(_Model):
 
     @model_validator(mode="after")
     def _one_motion(self) -> Self:
-        straight = (*self._STRAIGHT, "accel_mm_s2")
         if self.tilt is not None:
-            given = [key for key in straight if key in self.model_fields_set]
+            given = [key for key in self._STRAIGHT if getattr(self, key) is not None]
+            if self.accel_mm_s2 != DEFAULT_ACCEL_MM_S2:
+                given.append("accel_mm_s2")
             if given:
                 raise ValueError(f"a step with tilt moves by it: no {', '.join(given)}")
         else:
@@ -459,14 +460,16 @@ class Retreat(_FixedMove):
 class MoveKeeping(_FixedMove):
     """A guarded move of a fixed distance that keeps the state it starts in (E = A).
 
-    After ``establish_contact``: press on by ``distance_mm`` while the contact holds; in N: a
-    transfer move that must touch nothing. Any transition its detectors see stops it, and the
-    step fails (the state changed, or the evidence fits nothing).
+    After ``establish_contact``: press on by ``distance_mm`` (or tilt by ``tilt``) while the
+    contact holds; in N: a transfer move that must touch nothing. Any transition its detectors
+    see stops it, and the step fails (the state changed, or the evidence fits nothing).
     """
 
     skill: Literal["move_keeping"]
-    detect: Detect
-    """The detectors that watch for a change of state (there is no target state)."""
+    detect: Detect | None = None
+    """The detectors that watch for a change of state (there is no target state); without them
+    nothing watches it: the state is taken as kept (a press on whose bending of |M| no
+    signature describes; ``dlod check`` warns), the safety limits still apply."""
 
     @property
     def expect(self) -> None:
