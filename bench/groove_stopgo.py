@@ -21,6 +21,33 @@ every guarded step stopped on its own transition.
 
     python bench/groove_stopgo.py                 # the plan below, all 6 (delay, gap), 2 procs
     python bench/groove_stopgo.py --only 0.3,0.02 # one combination
+
+Each run is 110-120 s of plant time, 50-100 s of wall time (two at once on a 2-core VM).
+
+**The plan (``plan()``'s defaults)**, pivots relative to the flange target at the step's start
+(world frame, mm; the flange starts at (0, 0, 300)):
+
+1. guarded linear, down (0, 0, -1) at 1 mm/s, until E/E1 (at 2.05 mm);
+2. fixed linear, down 4.0 mm at 1 mm/s;
+3. guarded tilt about (114.6, -0.6, -39.8) (the E1 contact) at 0.25 deg/s until E/E1 & E/E3
+   (E3 at 6.78-6.86 deg, stopped at 6.79-7.12 deg);
+4. fixed tilt 12 deg about (52.8, -0.1, -53.6) (60 mm behind E1) at 0.25 deg/s;
+5. guarded linear, down at 1 mm/s, until E/F1 (at 3.3-4.1 mm, stopped at 4.2-4.5 mm);
+6. guarded tilt about the flange (0, 0, 0) with a shift of -0.1333 mm/deg in y (towards the
+   near wall) at 0.5 deg/s, until E/F1 & E/F2 (at 10.0-10.3 deg, stopped at 10.3-10.4 deg);
+7. fixed linear, down 1 mm at 0.5 mm/s.
+
+**Results (commit of this file, 2-core VM).** All six of delay 0.3/0.45/0.6 s x gap 0.02/0.3 s
+pass, and so do delay 0.05 s with a gap of 1 s and delay 1.2 s with a gap of 0.02 s (the trigger
+tilt stopping from 0.01 to 0.3 deg past E3), press-ons of 3 and 5 mm, a fixed tilt of 13 deg.
+The scripted plan (press-on 3.5 mm, step 5 at 0.5 mm/s) passes the six too, and delays
+0.05-1.2 s, gaps to 1 s, trigger speeds 0.1-0.5 deg/s. What does not: a fixed tilt of 10 or 11
+deg (14 with the scripted plan: E1 lost during it), the trigger pivot 10 mm nearer to or further
+from the gripper, a press-on of 2.5 mm (scripted plan), step 5 at 0.25 mm/s or pulling back
+(-0.3, 0, -1), a wall 2 mm thick, a floor 4 mm higher. The margin that is thin is not the
+stop: it is the slide off E1 at the end of step 5, which passes through {E/E1} (E3 gone first)
+and N (the hose in the air) for 20-49 ms each, against the 50 ms a set must last to count
+(``MIN_DWELL_S``): every passing run still passes with a 40-50 ms dwell, none with 35 ms.
 """
 
 from __future__ import annotations
@@ -97,6 +124,7 @@ class Run:
     settled: list[list[str]] = field(default_factory=list)
     passed: bool = False
     why: str = ""
+    min_dwell_ms: int | None = None  # the shortest dwell (5 ms steps) at which it still passes
     wall_s: float = 0.0
 
 
@@ -142,7 +170,11 @@ class Driver:
         shift = np.asarray(step.shift_mm_per_deg) * 1e-3
         guard = GUARDS[step.guard] if step.guard else None
         record = StepRecord(
-            step.label, self.now(), 0.0, 0.0, step.guard,
+            step.label,
+            self.now(),
+            0.0,
+            0.0,
+            step.guard,
             flange_start_mm=tuple(float(v) for v in flange0 * 1e3),
             tilt_start_deg=math.degrees(tilt0),
         )
@@ -183,9 +215,12 @@ class Driver:
         return record
 
 
-def settle(changes: Sequence[tuple[float, list[str]]], end_s: float) -> list[list[str]]:
+def settle(
+    changes: Sequence[tuple[float, list[str]]], end_s: float, dwell_s: float = MIN_DWELL_S
+) -> list[list[str]]:
+    """The sets that lasted ``dwell_s``, repeats merged (ScenarioRun.settled's rule)."""
     times = [t for t, _ in changes] + [end_s]
-    lasting = [c for j, (_, c) in enumerate(changes) if times[j + 1] - times[j] >= MIN_DWELL_S]
+    lasting = [c for j, (_, c) in enumerate(changes) if times[j + 1] - times[j] >= dwell_s - 1e-9]
     return [c for j, c in enumerate(lasting) if j == 0 or c != lasting[j - 1]]
 
 
@@ -205,8 +240,9 @@ def judge(settled: list[list[str]]) -> tuple[bool, str]:
     return True, ""
 
 
-def execute(plan: Sequence[Step], delay_s: float, gap_s: float, hold_s: float = 2.0,
-            scenario=None) -> Run:
+def execute(
+    plan: Sequence[Step], delay_s: float, gap_s: float, hold_s: float = 2.0, scenario=None
+) -> Run:
     wall = time.monotonic()
     plant = start(scenario or groove_task())
     run = Run(delay_s, gap_s)
@@ -223,18 +259,23 @@ def execute(plan: Sequence[Step], delay_s: float, gap_s: float, hold_s: float = 
     run.settled = settle(run.changes, run.end_s)
     if not run.why:
         run.passed, run.why = judge(run.settled)
+        if run.passed:  # how short a bounce it takes to break the sequence: the margin
+            run.min_dwell_ms = next(
+                ms for ms in range(5, 55, 5) if judge(settle(run.changes, run.end_s, ms / 1e3))[0]
+            )
     run.wall_s = time.monotonic() - wall
     return run
 
 
 def plan(
-    press_on_mm: float = 3.5,
+    press_on_mm: float = 4.0,
     trigger_speed_deg_s: float = 0.25,
     trigger_pivot_mm: tuple[float, float, float] = (114.6, -0.6, -39.8),
     behind_deg: float = 12.0,
     behind_pivot_mm: tuple[float, float, float] = (52.8, -0.1, -53.6),
     behind_speed_deg_s: float = 0.25,
-    f1_speed_mm_s: float = 0.5,
+    f1_speed_mm_s: float = 1.0,
+    f1_direction: tuple[float, float, float] = (0.0, 0.0, -1.0),
     f2_speed_deg_s: float = 0.5,
     f2_shift_mm_per_deg: float = -0.1333,
     final_press_mm: float = 1.0,
@@ -243,13 +284,32 @@ def plan(
     steps = [
         Step("linear", 10.0, 1.0, guard="E1", label="1 down to E1"),
         Step("linear", press_on_mm, 1.0, label="2 press-on"),
-        Step("tilt", 10.0, trigger_speed_deg_s, guard="E1&E3", pivot_mm=trigger_pivot_mm,
-             label="3 tilt about E1 to E3"),
-        Step("tilt", behind_deg, behind_speed_deg_s, pivot_mm=behind_pivot_mm,
-             label="4 tilt behind E1"),
-        Step("linear", 8.0, f1_speed_mm_s, guard="F1", label="5 down to F1"),
-        Step("tilt", 15.0, f2_speed_deg_s, guard="F1&F2",
-             shift_mm_per_deg=(0.0, f2_shift_mm_per_deg, 0.0), label="6 tilt (+shift) to F2"),
+        Step(
+            "tilt",
+            10.0,
+            trigger_speed_deg_s,
+            guard="E1&E3",
+            pivot_mm=trigger_pivot_mm,
+            label="3 tilt about E1 to E3",
+        ),
+        Step(
+            "tilt",
+            behind_deg,
+            behind_speed_deg_s,
+            pivot_mm=behind_pivot_mm,
+            label="4 tilt behind E1",
+        ),
+        Step(
+            "linear", 8.0, f1_speed_mm_s, guard="F1", direction=f1_direction, label="5 down to F1"
+        ),
+        Step(
+            "tilt",
+            15.0,
+            f2_speed_deg_s,
+            guard="F1&F2",
+            shift_mm_per_deg=(0.0, f2_shift_mm_per_deg, 0.0),
+            label="6 tilt (+shift) to F2",
+        ),
         Step("linear", final_press_mm, 0.5, label="7 press"),
     ]
     return tuple(s for s in steps if s.amount > 0)
@@ -259,17 +319,26 @@ PLAN = plan()
 
 
 def report(run: Run) -> str:
-    lines = [f"d={run.delay_s} g={run.gap_s}: {'PASS' if run.passed else 'FAIL ' + run.why}"
-             f"  ({run.wall_s:.0f} s wall)"]
+    lines = [
+        f"d={run.delay_s} g={run.gap_s}: {'PASS' if run.passed else 'FAIL ' + run.why}"
+        f"  (passes down to a {run.min_dwell_ms} ms dwell; {run.wall_s:.0f} s wall)"
+    ]
     for r in run.steps:
         unit = "deg" if "tilt" in r.label else "mm"
         extra = ""
         if r.guard:
-            extra = (f" truth {r.truth_s:.3f} s, detected {r.detect_s:.3f} s"
-                     if r.truth_s is not None else " no transition")
-        lines.append(f"  {r.label:28s} {r.start_s:7.3f}-{r.end_s:7.3f} s  {r.travel:7.3f} {unit}"
-                     + extra)
-    short = lambda c: "{" + ",".join(x.replace("groove.", "") for x in c) + "}"
+            extra = (
+                f" truth {r.truth_s:.3f} s, detected {r.detect_s:.3f} s"
+                if r.truth_s is not None
+                else " no transition"
+            )
+        lines.append(
+            f"  {r.label:28s} {r.start_s:7.3f}-{r.end_s:7.3f} s  {r.travel:7.3f} {unit}" + extra
+        )
+
+    def short(c: list[str]) -> str:
+        return "{" + ",".join(x.replace("groove.", "") for x in c) + "}"
+
     lines.append("  settled: " + " -> ".join(short(c) for c in run.settled))
     return "\n".join(lines)
 

@@ -53,10 +53,22 @@ about a parallel axis, the pivot):
 6. Down 1 mm at 0.5 mm/s: E/F1 & E/F2 stays.
 
 The sequence of settled contact sets is exactly N, {E/E1}, {E/E1, E/E3}, {E/F1, V/F2},
-{E/F1, E/F2}. It is narrow: the trigger tilt works from 6.9 to 7.0 degrees (at 7.1 E1 is lost
-for 2 s during move 3; at 6.85, with a floor 8 mm deeper, or with a pause after a guarded stop
-right at E3, E3 goes 0.4 s before F1: the set {E/E1} alone, not the paper's). A controller's guarded
-moves that stop on each transition land at the same places only to these tolerances.
+{E/F1, E/F2}. These scripted moves are narrow: the trigger tilt works from 6.9 to 7.0 degrees
+(at 7.1 E1 is lost for 2 s during move 3; at 6.85, with a floor 8 mm deeper, or with a pause
+after a stop right at E3, E3 goes 0.4 s before F1: the set {E/E1} alone, not the paper's).
+
+**Driven as the controller drives it** (``bench/groove_stopgo.py``: guarded steps stopped a
+detection delay after the transition, then a gap; tilts on the exact arc about the pivot, where
+a ``Move`` takes the chord) the stops are not what is narrow: down to E1 and 4 mm on, the trigger
+tilt about the E1 contact until E3, 12 degrees about the point behind E1, down until F1, the last
+tilt until F2 give the paper's sequence for detection delays of 0.05 to 1.2 s and gaps of 0.02 to
+1 s (the tilt stopping 0.01 to 0.3 degrees past E3, E3 at 6.8 degrees on the arc), press-ons of
+3 to 5 mm. The second tilt is narrow (10 or 11 degrees lets E3 go before F1; 14 loses E1 for
+5 s during it), and so is the trigger's pivot (10 mm nearer the gripper or further out breaks
+it, E1 or E3 lost for a while; tried with a 3.5 mm press-on and 0.5 mm/s to F1). The
+thin margin is the slide off E1 itself: on the way to F1 the hose passes through {E/E1} (E3
+gone first) and N (in the air) for up to 49 ms each, just under the 50 ms a set must last to
+count (``MIN_DWELL_S``); a 35 ms dwell would see them in every run.
 
 **Earlier findings (translation and yaw, ~150 runs, ``trigger_task``).** With the hose crossing
 from the near wall's top into the channel (the gripper outside, E3 between it and E1) the
