@@ -65,7 +65,7 @@ import numpy as np
 
 from fakes.plant.plant import Plant
 from fakes.scenarios.groove import groove_task
-from fakes.scenarios.scenario import MIN_DWELL_S, start
+from fakes.scenarios.scenario import MIN_DWELL_S, Scenario, start
 
 DT = 0.001
 LINEAR_ACC = 0.020  # m/s^2
@@ -175,7 +175,11 @@ class Driver:
             0.0,
             0.0,
             step.guard,
-            flange_start_mm=tuple(float(v) for v in flange0 * 1e3),
+            flange_start_mm=(
+                float(flange0[0] * 1e3),
+                float(flange0[1] * 1e3),
+                float(flange0[2] * 1e3),
+            ),
             tilt_start_deg=math.degrees(tilt0),
         )
         s, v = 0.0, 0.0  # progress (mm or deg) and its rate
@@ -241,7 +245,11 @@ def judge(settled: list[list[str]]) -> tuple[bool, str]:
 
 
 def execute(
-    plan: Sequence[Step], delay_s: float, gap_s: float, hold_s: float = 2.0, scenario=None
+    plan: Sequence[Step],
+    delay_s: float,
+    gap_s: float,
+    hold_s: float = 2.0,
+    scenario: Scenario | None = None,
 ) -> Run:
     wall = time.monotonic()
     plant = start(scenario or groove_task())
@@ -346,7 +354,9 @@ def report(run: Run) -> str:
 COMBOS = [(d, g) for d in (0.3, 0.45, 0.6) for g in (0.02, 0.3)]
 
 
-def matrix(plan: Sequence[Step], combos=COMBOS, workers: int = 2) -> list[Run]:
+def matrix(
+    plan: Sequence[Step], combos: Sequence[tuple[float, float]] = COMBOS, workers: int = 2
+) -> list[Run]:
     with ProcessPoolExecutor(workers) as pool:
         futures = [pool.submit(execute, plan, d, g) for d, g in combos]
         return [f.result() for f in futures]
@@ -358,7 +368,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--json", help="write the runs here")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
-    combos = [tuple(float(x) for x in args.only.split(","))] if args.only else COMBOS
+    combos = COMBOS
+    if args.only:
+        delay, gap = (float(x) for x in args.only.split(","))
+        combos = [(delay, gap)]
     runs = matrix(PLAN, combos, args.workers)
     for run in runs:
         print(report(run), flush=True)

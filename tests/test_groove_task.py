@@ -27,6 +27,7 @@ from dlod.skills.task_file import parse_task
 from fakes.plant.truth import GroundTruth
 from fakes.scenarios.catalog import scenarios
 from fakes.scenarios.groove import TRIGGER_TILT_DEG
+from fakes.scenarios.scenario import MIN_DWELL_S
 from fakes.sim import SimCell
 
 TASK = Path(__file__).parents[1] / "examples" / "tasks" / "hose_into_groove.json"
@@ -69,5 +70,10 @@ def test_the_tasks_tilts_take_the_plant_onto_e1_and_e3_and_keep_both():
     assert report.steps[2].travel == pytest.approx(TRIGGER_TILT_DEG)
     assert report.steps[3].travel == pytest.approx(12.0)
     assert cell.plant.tilt_target_rad() == pytest.approx(math.radians(TRIGGER_TILT_DEG + 12.0))
-    states = [_contacts(change.truth) for change in cell.truth]
-    assert states == ["N", "E/groove.E1", both]  # no contact lost or gained in between
+    ends = [change.t_s for change in cell.truth[1:]] + [cell.now_s()]
+    settled = [  # as the scenarios count them: a set that lasts (E3 chatters as it comes)
+        _contacts(change.truth)
+        for change, end_s in zip(cell.truth, ends, strict=True)
+        if end_s - change.t_s >= MIN_DWELL_S
+    ]
+    assert settled == ["N", "E/groove.E1", both]  # no contact lost or gained in between
