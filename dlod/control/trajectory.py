@@ -89,16 +89,16 @@ class LinearMove(BaseModel):
         return (s * x, s * y, s * z, 0.0, 0.0, 0.0)
 
 
-class YawMove(BaseModel):
-    """A turn of the tool about the base Z axis (through the TCP): angle, speed, acceleration."""
+class _Turn(BaseModel):
+    """What a turn and a tilt share: a signed angle run as one trapezoid in degrees."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    angle_deg: float = Field(
-        ge=-180, le=180, description="signed: positive turns counter-clockwise"
-    )
+    angle_deg: float
     speed_deg_s: float = Field(gt=0, le=90, description="cruise speed")
     accel_deg_s2: float = Field(gt=0, le=1000, description="acceleration and planned braking")
+
+    unit: ClassVar[str] = "deg"
 
     @property
     def accel(self) -> float:
@@ -110,21 +110,31 @@ class YawMove(BaseModel):
         """The whole turn (deg, unsigned)."""
         return abs(self.angle_deg)
 
-    unit: ClassVar[str] = "deg"
-
     def profile(self, t0_s: float) -> Profile:
         """The turn's trapezoid (in degrees, unsigned), starting at ``t0_s``."""
         return Profile.start(abs(self.angle_deg), self.speed_deg_s, self.accel_deg_s2, t0_s)
 
+    def turned_deg(self, profile: Profile, t_s: float) -> float:
+        """The angle at ``t_s``, signed."""
+        return math.copysign(profile.travel_mm(t_s), self.angle_deg)
+
+
+class YawMove(_Turn):
+    """A turn of the tool about the base Z axis (through the TCP): angle, speed, acceleration."""
+
+    angle_deg: float = Field(
+        ge=-180, le=180, description="signed: positive turns counter-clockwise"
+    )
+
     def offset(self, profile: Profile, t_s: float) -> Offset:
         """The turn at ``t_s``, signed."""
-        return (0.0, 0.0, 0.0, math.copysign(profile.travel_mm(t_s), self.angle_deg), 0.0, 0.0)
+        return (0.0, 0.0, 0.0, self.turned_deg(profile, t_s), 0.0, 0.0)
 
 
 PATH_POINTS = 32
 
 
-class TiltMove(BaseModel):
+class TiltMove(_Turn):
     """A tilt of the tool about an axis parallel to the base Y axis (RSI's B) through a pivot.
 
     The TCP goes round the pivot on an arc, and the tool turns with it: B and the translation
@@ -134,13 +144,9 @@ class TiltMove(BaseModel):
     that leaves the gripper along +X down.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
     angle_deg: float = Field(ge=-90, le=90, description="signed, about +Y; not 0")
     pivot_mm: Vector3 = Field(description="the axis's point, from the TCP at the start, base frame")
     shift_mm: Vector3 = Field((0.0, 0.0, 0.0), description="a straight move over the whole tilt")
-    speed_deg_s: float = Field(gt=0, le=90, description="cruise angular speed")
-    accel_deg_s2: float = Field(gt=0, le=1000, description="acceleration and planned braking")
 
     @field_validator("angle_deg")
     @classmethod
@@ -149,25 +155,9 @@ class TiltMove(BaseModel):
             raise ValueError("a tilt of 0 deg does nothing")
         return angle_deg
 
-    @property
-    def accel(self) -> float:
-        """The profile's acceleration (deg/s²)."""
-        return self.accel_deg_s2
-
-    @property
-    def length(self) -> float:
-        """The whole tilt (deg, unsigned)."""
-        return abs(self.angle_deg)
-
-    unit: ClassVar[str] = "deg"
-
-    def profile(self, t0_s: float) -> Profile:
-        """The tilt's trapezoid (in degrees, unsigned), starting at ``t0_s``."""
-        return Profile.start(abs(self.angle_deg), self.speed_deg_s, self.accel_deg_s2, t0_s)
-
     def offset(self, profile: Profile, t_s: float) -> Offset:
         """The TCP's displacement and the tilt (b) at ``t_s``."""
-        b_deg = math.copysign(profile.travel_mm(t_s), self.angle_deg)
+        b_deg = self.turned_deg(profile, t_s)
         x, y, z = self.tcp_mm(b_deg)
         return (x, y, z, 0.0, b_deg, 0.0)
 

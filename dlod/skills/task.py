@@ -185,6 +185,15 @@ def _unit_vector(direction: tuple[float, float, float]) -> tuple[float, float, f
 Direction = Annotated[tuple[float, float, float], AfterValidator(_unit_vector)]
 """[x, y, z] in the robot's base frame; normalised on validation (any length but zero)."""
 
+
+def _not_zero(angle_deg: float) -> float:
+    if angle_deg == 0:
+        raise ValueError("angle_deg is 0: the step would do nothing")
+    return angle_deg
+
+
+TurnDeg = Annotated[float, AfterValidator(_not_zero)]
+"""deg of a turn or tilt: signed, not 0."""
 SpeedMmS = Annotated[float, Field(gt=0, le=MAX_SPEED_MM_S)]
 PivotMm = Annotated[float, Field(ge=-MAX_PIVOT_MM, le=MAX_PIVOT_MM)]
 AccelMmS2 = Annotated[float, Field(gt=0, le=MAX_ACCEL_MM_S2)]
@@ -255,7 +264,7 @@ class Tilt(_Model):
     as a step's motion instead of a straight line: the TCP goes round the pivot and the tool
     turns with it, so the DLO turns about the pivot (a contact, to tilt about it)."""
 
-    angle_deg: float = Field(ge=-MAX_TILT_DEG, le=MAX_TILT_DEG)
+    angle_deg: TurnDeg = Field(ge=-MAX_TILT_DEG, le=MAX_TILT_DEG)
     """deg about +Y, right-handed: positive turns a DLO that leaves the gripper along +X down.
     Not 0. The most a guarded step tilts (it ends at its transition), a fixed step's whole
     tilt."""
@@ -268,13 +277,6 @@ class Tilt(_Model):
     """deg/s: cruise angular speed."""
     accel_deg_s2: float = Field(DEFAULT_ACCEL_DEG_S2, gt=0, le=MAX_ACCEL_DEG_S2)
     """deg/s²: angular acceleration and planned braking."""
-
-    @field_validator("angle_deg")
-    @classmethod
-    def _tilts(cls, angle_deg: float) -> float:
-        if angle_deg == 0:
-            raise ValueError("angle_deg is 0: the step would do nothing")
-        return angle_deg
 
     def tilt_move(self) -> TiltMove:
         """The move the sampler runs."""
@@ -404,7 +406,7 @@ class Rotate(_Model):
     skill: Literal["rotate"]
     name: StepName | None = None
     """For reports and the log; unique within the task."""
-    angle_deg: float = Field(ge=-MAX_ANGLE_DEG, le=MAX_ANGLE_DEG)
+    angle_deg: TurnDeg = Field(ge=-MAX_ANGLE_DEG, le=MAX_ANGLE_DEG)
     """deg about tool z (vertical), right-handed: seen from above, positive turns
     counter-clockwise if tool z points up, clockwise if it points down. Not 0."""
     speed_deg_s: float = Field(gt=0, le=MAX_SPEED_DEG_S)
@@ -415,13 +417,6 @@ class Rotate(_Model):
     """The state after the turn; None: unchanged (E = A)."""
     timeout_s: Seconds | None = None
     """s: the step fails after this; None: the runner bounds it by the turn's duration."""
-
-    @field_validator("angle_deg")
-    @classmethod
-    def _turns(cls, angle_deg: float) -> float:
-        if angle_deg == 0:
-            raise ValueError("angle_deg is 0: the step would do nothing")
-        return angle_deg
 
 
 class _FixedMove(_Motion):
