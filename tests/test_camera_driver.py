@@ -283,12 +283,15 @@ class ScriptedCapture:
         self.opened = opened
         self.period_s = period_s
         self.released = False
+        self.grabbing = threading.Event()  # set while a grab blocks
 
     def isOpened(self) -> bool:  # noqa: N802 - OpenCV's name
         return self.opened
 
     def grab(self) -> bool:
+        self.grabbing.set()
         time.sleep(self.period_s)
+        self.grabbing.clear()
         if self.left is not None:
             if self.left <= 0:
                 return False
@@ -510,9 +513,10 @@ async def test_a_frozen_stream_times_out_and_is_reopened(no_leaks):
 
 
 async def test_a_cancelled_close_never_blocks_the_loop_and_the_worker_still_ends(no_leaks):
-    script = Script(ScriptedCapture(frames=None, period_s=0.3))  # each grab blocks 0.3 s
-    camera = Camera(config("0"), opener=script)
+    capture = ScriptedCapture(frames=None, period_s=0.3)  # each grab blocks 0.3 s
+    camera = Camera(config("0"), opener=Script(capture))
     await camera.open()
+    await wait_until(capture.grabbing.is_set)  # the worker is in a read (not still starting)
     closing = asyncio.create_task(camera.close(), name="test: close")
     await asyncio.sleep(0.02)
     cancelled_at = time.monotonic()

@@ -1,12 +1,12 @@
-"""The groove task's tilts on the simulated cell: the controller drives the plant the paper's way.
+"""The paper's groove task on the simulated tilting cell: how far recognition takes it.
 
-``examples/tasks/hose_into_groove.json`` tilts the tool (RSI's B) about pivots. Its trigger step
-(tilt about E1 until E3 touches) waits for a transition the wrist sensor does not show in
-simulation, so here it is a fixed tilt of 7 degrees, ``groove-insertion-tilt``'s own
-(``fakes.scenarios.groove``): with that, the task's first four steps, run by the control loop
-through the sampler and ``SimCell``'s B, take the plant's ground truth through N, E/E1 and
-E/E1 & E/E3, the paper's first three states, and keep them while it tilts about a point behind
-E1.
+``examples/tasks/hose_into_groove.json`` on ``groove-insertion-tilt``, in simulated time, as
+``dlod run --sim`` runs it (about 140 s of the cell, 80 s here). Every step up to E/F1 ends in
+its state, recognised from the wrist sensor and confirmed by the ground truth: the trigger tilt
+about E1 stops within 0.1 degree of E3's coming, and the slide off E1 against F1 is recognised
+by the hose's ringing (``dlod.contact.ft_table.SLIDE_OFF_TABLE``). The last step's transition,
+the end lying down on F2, happens (the truth says so) but |M| shows nothing: the step fails at
+its 15 degrees. This test says what the task does; the last step is the open part (README).
 """
 
 from __future__ import annotations
@@ -26,21 +26,15 @@ from dlod.skills.runner import TaskReport, TaskRunner
 from dlod.skills.task_file import parse_task
 from fakes.plant.truth import GroundTruth
 from fakes.scenarios.catalog import scenarios
-from fakes.scenarios.groove import TRIGGER_TILT_DEG
-from fakes.scenarios.scenario import MIN_DWELL_S
 from fakes.sim import SimCell
 
 TASK = Path(__file__).parents[1] / "examples" / "tasks" / "hose_into_groove.json"
+E1, BOTH = "E/groove.E1", "E/groove.E1 & E/groove.E3"
+ON_F1 = "E/groove.F1 & V/groove.F2"  # its end on the floor too, as the plant settles
 
 
-def _as_far_as_the_tilt_behind_e1() -> str:
-    task = json.loads(TASK.read_text())
-    trigger = task["steps"][2]
-    assert trigger["name"] == "tilt about E1 onto E3"
-    tilt = {**trigger["tilt"], "angle_deg": TRIGGER_TILT_DEG}
-    fixed = {"skill": "move_keeping", "name": trigger["name"], "tilt": tilt, "timeout_s": 60}
-    task["steps"] = [*task["steps"][:2], fixed, task["steps"][3]]
-    return json.dumps(task)
+def _contacts(truth: GroundTruth) -> str:
+    return " & ".join(sorted(str(c) for c in truth.contacts)) or "N"
 
 
 async def _run(text: str) -> tuple[TaskReport, SimCell]:
@@ -57,23 +51,27 @@ async def _run(text: str) -> tuple[TaskReport, SimCell]:
     return report, cell
 
 
-def _contacts(truth: GroundTruth) -> str:
-    return " & ".join(sorted(str(c) for c in truth.contacts)) or "N"
-
-
-def test_the_tasks_tilts_take_the_plant_onto_e1_and_e3_and_keep_both():
-    report, cell = asyncio.run(_run(_as_far_as_the_tilt_behind_e1()))
-    assert report.ok, "\n".join(r.line() for r in report.steps)
-    both = "E/groove.E1 & E/groove.E3"
-    assert [r.truth for r in report.steps] == ["E/groove.E1", "E/groove.E1", both, both]
-    assert [r.unit for r in report.steps] == ["mm", "mm", "deg", "deg"]
-    assert report.steps[2].travel == pytest.approx(TRIGGER_TILT_DEG)
-    assert report.steps[3].travel == pytest.approx(12.0)
-    assert cell.plant.tilt_target_rad() == pytest.approx(math.radians(TRIGGER_TILT_DEG + 12.0))
-    ends = [change.t_s for change in cell.truth[1:]] + [cell.now_s()]
-    settled = [  # as the scenarios count them: a set that lasts (E3 chatters as it comes)
-        _contacts(change.truth)
-        for change, end_s in zip(cell.truth, ends, strict=True)
-        if end_s - change.t_s >= MIN_DWELL_S
+def test_the_groove_task_is_recognised_up_to_f1_and_not_onto_f2():
+    task = json.loads(TASK.read_text())
+    assert task["cell"]["simulation"] == "groove-insertion-tilt"
+    report, cell = asyncio.run(_run(json.dumps(task)))
+    steps = report.steps
+    assert len(steps) == 7
+    assert [r.ok for r in steps] == [True] * 6 + [False]
+    assert [r.truth for r in steps[:6]] == [E1, E1, BOTH, BOTH, ON_F1, ON_F1]
+    assert [r.recognised for r in steps if r.transition.endswith(("E/E", "E/F"))] == [
+        "E/E",  # onto E1
+        "E/E",  # E3, the second contact (the trigger), while E1 is kept
+        "E/F",  # off E1 against F1
+        None,  # F2: not seen
     ]
-    assert settled == ["N", "E/groove.E1", both]  # no contact lost or gained in between
+    assert [r.unit for r in steps[:5]] == ["mm", "mm", "deg", "deg", "mm"]
+    trigger = steps[2]
+    assert trigger.overshoot is not None
+    assert 0 < trigger.overshoot <= 0.1  # deg past the detected change
+    last = steps[6]
+    assert last.reason == "no transition within 15 deg"
+    assert last.truth == "E/groove.F1 & E/groove.F2"  # it did lie down
+    tilted = [r.travel or 0.0 for r in steps if r.unit == "deg"]
+    assert tilted[1:] == pytest.approx([12.0, 15.0])
+    assert cell.plant.tilt_target_rad() == pytest.approx(math.radians(sum(tilted)))  # RSI's B

@@ -130,7 +130,8 @@ def test_every_example_validates_and_checks_clean_against_its_cell(path):
 
 def test_the_groove_example_is_the_papers_sequence_with_tilts():
     task = load_task(EXAMPLES / "tasks" / "hose_into_groove.json").model
-    ends = [str(s.expect) for s in task.steps if s.expect is not None]
+    moving = [s for s in task.steps if s.skill != "wait_stable"]
+    ends = [str(s.expect) for s in moving if s.expect is not None]
     assert [str(task.initial_state), *ends] == list(PAPER_SEQUENCE)
     assert [s.skill for s in task.steps] == [
         "establish_contact",
@@ -138,6 +139,7 @@ def test_the_groove_example_is_the_papers_sequence_with_tilts():
         "move_until",
         "move_keeping",
         "establish_contact",
+        "wait_stable",  # the hose rings against F1
         "move_until",
     ]
     tilts = [s for s in task.steps if getattr(s, "tilt", None) is not None]

@@ -33,6 +33,9 @@ alike (so the paper: "the same result is obtained for N→E/E or N→E/F"): only
 expected state tells them apart. Transitions
 the scenarios produce only while the gripper brakes or between short moves are blanked and
 have no row (listed below); from their source state they are unexpected to the F/T sensor.
+
+One row is added after the derived ones, by hand: :data:`SLIDE_OFF_TABLE` (the groove's slide
+off an edge against the face below, seen in one run, not derived).
 """
 
 from __future__ import annotations
@@ -115,3 +118,19 @@ rise or fall (b any) when the new one begins; the new one stiffens the DLO again
 bending |M| upwards (slope after it rising, c = d = 1), without a jump. |F| is left free (it is
 noise under the cell's sensor); an oscillation is no new contact. Checked on the groove
 (``groove-insertion``: E/E1 kept, E3 comes at L(0,1,1,1)); one scenario is all there is."""
+
+
+SLIDE_OFF_TABLE = SignatureTable.parse(
+    FT_FEATURES,
+    kinds=FT_KINDS,
+    text="""
+E/E→E/F     | —            | —            | (±1,±1,±1)
+""",
+)
+"""Seen, not derived: the DLO pushed down off an edge onto the face below it springs against the
+face and rings (an oscillation on |M|). From ``groove-insertion-tilt`` run by
+``examples/tasks/hose_into_groove.json`` (the hose pressed off E1 against F1: P(1,1,1) 0.1 s
+after the truth's change); the derivation leaves the groove out, its contacts being double.
+One scenario, one run: a row to replace when a derivation covers double contacts."""
+
+FT_TABLE = SignatureTable(FT_FEATURES, (*FT_TABLE.rows, *SLIDE_OFF_TABLE.rows), FT_KINDS)
