@@ -325,7 +325,7 @@ class _Motion(_Model):
         detect = getattr(self, "detect", None)
         if isinstance(detect, Detect):
             if self.tilt is not None and detect.start_after_mm:
-                raise ValueError("a tilt's detection starts after start_after_deg")
+                raise ValueError("a tilt's detection starts after start_after_deg, not _mm")
             if self.tilt is None and detect.start_after_deg:
                 raise ValueError(
                     "a straight move's detection starts after start_after_mm, not _deg"
@@ -386,13 +386,13 @@ class _GuardedMove(_Motion):
 
 
 class EstablishContact(_GuardedMove):
-    """A guarded linear move from N (or any stable state) until one new contact: E."""
+    """A guarded move (straight, or a tilt) from N or any stable state until one new contact: E."""
 
     skill: Literal["establish_contact"]
 
 
 class MoveUntil(_GuardedMove):
-    """A guarded linear move that keeps a contact set until a transition to E."""
+    """A guarded move (straight, or a tilt) that keeps a contact set until a transition to E."""
 
     skill: Literal["move_until"]
     keep: ContactExpr
