@@ -146,6 +146,9 @@ class Cell:
         self._tilt_rad = self.plant.tilt_target_rad()
         self._tilt_joint = self.plant.config.tilt_joint
         self._start_b_deg = config.robot.start_pose[4]  # the robot's B at plant tilt 0
+        self._angle_servos = FineInterpolation(
+            np.array([self._yaw_rad, self._tilt_rad]), config.robot.cycle_s
+        )  # the drives interpolate the turns too
         self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
         self._schedule = FaultSchedule(config.faults.ft)
         self.truth: list[tuple[float, GroundTruth]] = []
@@ -244,10 +247,11 @@ class Cell:
     def _step(self) -> None:
         with self._lock:
             target = self._servos.at(self.now_s())
+            yaw, tilt = self._angle_servos.at(self.now_s()).tolist()
             self.plant.command_flange(
                 target,
-                self._yaw_rad if self._yaw_joint else None,
-                self._tilt_rad if self._tilt_joint else None,
+                yaw if self._yaw_joint else None,
+                tilt if self._tilt_joint else None,
             )
             self.plant.step()
             self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
@@ -344,10 +348,11 @@ class Cell:
         if not np.all(np.isfinite(pose)):
             return
         self._target = pose[:3] / 1000.0
-        with self._lock:
-            self._servos.new_cycle(self.now_s(), self._target)
         self._yaw_rad = math.radians(pose[3] - self._start_a_deg)
         self._tilt_rad = math.radians(pose[4] - self._start_b_deg)
+        with self._lock:
+            self._servos.new_cycle(self.now_s(), self._target)
+            self._angle_servos.new_cycle(self.now_s(), np.array([self._yaw_rad, self._tilt_rad]))
         if not self.config.realtime:
             self._advance_to(time_s)
 

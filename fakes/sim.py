@@ -65,7 +65,7 @@ class SimCell:
         over the cycle (:class:`~fakes.plant.motion.FineInterpolation`), as a real robot's
         drives do; False: as a step each cycle, whose ripple in |M| (83 Hz, aliased to 17 Hz
         at the 10 ms control tick) hides a sliding wire's transitions (``docs/skills.md``).
-        The tool's turn and tilt still step.
+        The tool's turn and tilt are interpolated the same way.
     """
 
     def __init__(
@@ -92,6 +92,7 @@ class SimCell:
         self._turns = self.plant.config.yaw_joint  # the RSI's A turns the tool
         self._tilt_rad = 0.0
         self._tilts = self.plant.config.tilt_joint  # the RSI's B tilts it
+        self._angle_servos = FineInterpolation(np.zeros(2), robot_cycle_s)  # yaw, tilt (rad)
         self._wrench_s = self.plant.wrench_sensor()
         self.sensor = FakeFtSensor(lambda: self._wrench_s.tolist(), ft, clock=self.now_s)
         self._bias = self._initial_bias()
@@ -125,10 +126,11 @@ class SimCell:
         """Run the plant and the devices' schedules up to ``t_s``."""
         while self.now_s() + 0.5 * self._step_s < t_s:
             self._devices_due()
+            yaw, tilt = self._servo_angles_rad()
             self.plant.command_flange(
                 self._servo_target_w_m(),
-                self._yaw_rad if self._turns else None,
-                self._tilt_rad if self._tilts else None,
+                yaw if self._turns else None,
+                tilt if self._tilts else None,
             )
             self.plant.step()
             self._wrench_s = self.plant.wrench_sensor()
@@ -189,6 +191,13 @@ class SimCell:
         """The cycle's target, or with fine interpolation the way to it so far."""
         return self._servos.at(self.now_s()) if self._fine else self._target_w_m
 
+    def _servo_angles_rad(self) -> tuple[float, float]:
+        """The cycle's yaw and tilt, or with fine interpolation the way to them so far."""
+        if not self._fine:
+            return self._yaw_rad, self._tilt_rad
+        yaw, tilt = self._angle_servos.at(self.now_s()).tolist()
+        return yaw, tilt
+
     def _robot_cycle(self, now: float) -> None:
         self._ipoc += 1
         step = self.sampler(RobState(str(self._ipoc)))
@@ -199,6 +208,7 @@ class SimCell:
             if self._tilts:
                 self._tilt_rad += math.radians(step[4])
         self._servos.new_cycle(now, self._target_w_m)
+        self._angle_servos.new_cycle(now, np.array([self._yaw_rad, self._tilt_rad]))
         self._done("robot", now)
 
     def _ft_sample(self, now: float) -> None:
