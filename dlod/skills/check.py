@@ -906,19 +906,7 @@ class _Motion:
         self, direction: tuple[float, float, float], travel: float, *, exact: bool
     ) -> list[int]:
         """Add a move (anywhere from 0 to ``travel`` unless ``exact``); the axes it moved on."""
-        moved = []
-        for axis, component in enumerate(direction):
-            delta = component * travel
-            if delta == 0:
-                continue
-            moved.append(axis)
-            if exact:
-                self.low[axis] += delta
-                self.high[axis] += delta
-            else:
-                self.low[axis] += min(0.0, delta)
-                self.high[axis] += max(0.0, delta)
-        return moved
+        return self.path([(0.0, 0.0, 0.0), tuple(c * travel for c in direction)], exact=exact)
 
     def path(self, points_mm: Sequence[Sequence[float]], *, exact: bool) -> list[int]:
         """Add a move along ``points_mm`` (from where it starts; it may stop anywhere along it
