@@ -1,12 +1,11 @@
-"""The paper's groove task on the simulated tilting cell: how far recognition takes it.
+"""The paper's groove task on the simulated tilting cell, end to end.
 
 ``examples/tasks/hose_into_groove.json`` on ``groove-insertion-tilt``, in simulated time, as
-``dlod run --sim`` runs it (about 140 s of the cell, 80 s here). Every step up to E/F1 ends in
-its state, recognised from the wrist sensor and confirmed by the ground truth: the trigger tilt
-about E1 stops within 0.1 degree of E3's coming, and the slide off E1 against F1 is recognised
-by the hose's ringing (``dlod.contact.ft_table.SLIDE_OFF_TABLE``). The last step's transition,
-the end lying down on F2, happens (the truth says so) but |M| shows nothing: the step fails at
-its 15 degrees. This test says what the task does; the last step is the open part (README).
+``dlod run --sim`` runs it (about 130 s of the cell, 80 s here). Every step ends in its state,
+recognised from the wrist sensor and confirmed by the ground truth: the trigger tilt about E1
+stops within 0.1 degree of E3's coming, the slide off E1 against F1 is recognised by the hose's
+ringing (``dlod.contact.ft_table.SLIDE_OFF_TABLE``), and the end lying down on F2 by the slight
+upward bend of |M| that the last step's long windows see (2.5 % of the tilt's own slope).
 """
 
 from __future__ import annotations
@@ -15,6 +14,7 @@ import asyncio
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -31,6 +31,7 @@ from fakes.sim import SimCell
 TASK = Path(__file__).parents[1] / "examples" / "tasks" / "hose_into_groove.json"
 E1, BOTH = "E/groove.E1", "E/groove.E1 & E/groove.E3"
 ON_F1 = "E/groove.F1 & V/groove.F2"  # its end on the floor too, as the plant settles
+ON_F2 = "E/groove.F1 & E/groove.F2"  # lying on the floor
 
 
 def _contacts(truth: GroundTruth) -> str:
@@ -51,27 +52,38 @@ async def _run(text: str) -> tuple[TaskReport, SimCell]:
     return report, cell
 
 
-def test_the_groove_task_is_recognised_up_to_f1_and_not_onto_f2():
+def _overshoot_bound_deg(step: dict[str, Any]) -> float:
+    """The tilt after the detected change: the detector's delay (k + eps + 1 samples at 10 ms),
+    two ticks, and the stop ramp at ``stop_decel_deg_s2``."""
+    speed, slope = step["tilt"]["speed_deg_s"], step["detect"]["slope"]
+    delay_s = (slope["k"] + slope["eps_search"] + 1) * 0.01 + 0.02
+    return speed * delay_s + speed**2 / (2 * ControlConfig().stop_decel_deg_s2)
+
+
+def test_the_groove_task_succeeds_and_the_truth_confirms_every_step():
     task = json.loads(TASK.read_text())
     assert task["cell"]["simulation"] == "groove-insertion-tilt"
     report, cell = asyncio.run(_run(json.dumps(task)))
     steps = report.steps
     assert len(steps) == 7
-    assert [r.ok for r in steps] == [True] * 6 + [False]
-    assert [r.truth for r in steps[:6]] == [E1, E1, BOTH, BOTH, ON_F1, ON_F1]
+    assert report.ok
+    assert [r.ok for r in steps] == [True] * 7
+    assert [r.truth for r in steps] == [E1, E1, BOTH, BOTH, ON_F1, ON_F1, ON_F2]
     assert [r.recognised for r in steps if r.transition.endswith(("E/E", "E/F"))] == [
         "E/E",  # onto E1
         "E/E",  # E3, the second contact (the trigger), while E1 is kept
         "E/F",  # off E1 against F1
-        None,  # F2: not seen
+        "E/F",  # F2, the second contact, while F1 is kept
     ]
-    assert [r.unit for r in steps[:5]] == ["mm", "mm", "deg", "deg", "mm"]
+    assert [r.unit for r in steps] == ["mm", "mm", "deg", "deg", "mm", "mm", "deg"]
     trigger = steps[2]
     assert trigger.overshoot is not None
     assert 0 < trigger.overshoot <= 0.1  # deg past the detected change
-    last = steps[6]
-    assert last.reason == "no transition within 15 deg"
-    assert last.truth == "E/groove.F1 & E/groove.F2"  # it did lie down
+    onto_f2 = steps[6]
+    assert onto_f2.overshoot is not None
+    assert 0 < onto_f2.overshoot <= _overshoot_bound_deg(task["steps"][6])  # 1.13 deg
     tilted = [r.travel or 0.0 for r in steps if r.unit == "deg"]
-    assert tilted[1:] == pytest.approx([12.0, 15.0])
-    assert cell.plant.tilt_target_rad() == pytest.approx(math.radians(sum(tilted)))  # RSI's B
+    assert tilted[1] == pytest.approx(12.0)
+    assert 6 < tilted[2] < 15  # stopped at F2, after its detection began
+    b_rad = cell.plant.tilt_target_rad()  # RSI's B, what the drives were sent last
+    assert b_rad == pytest.approx(math.radians(sum(tilted)), abs=math.radians(0.01))
