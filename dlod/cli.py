@@ -302,7 +302,7 @@ def _ctl(args: argparse.Namespace) -> int:
     return ctl_main(args.socket, args.action, args)
 
 
-DEMO_TASK = Path("examples/tasks/groove_demo.json")
+DEMO_TASK = Path("examples/tasks/hose_into_groove.json")
 
 
 def _add_demo(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -311,9 +311,10 @@ def _add_demo(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         help="the paper's groove task on the simulated cell: a recording and a plot",
         description=(
             "Run the paper's task of inserting a hose into a U-groove by contact-state "
-            "transitions, as far as the simulated cell takes it (examples/tasks/groove_demo.json: "
-            "N -> E/E1 -> E/E1 & (E/E2 | E/E3) -> N), in simulated time; write the recording "
-            "(MCAP) and a plot of |M|, the events and the states into --out."
+            "transitions (examples/tasks/hose_into_groove.json: N -> E/E1 -> E/E1 & (E/E2 | "
+            "E/E3) -> E/F1 -> E/F1 & E/F2) on the simulated cell with a tilting tool, in "
+            "simulated time; write the recording (MCAP) and a plot of |M|, the events and the "
+            "states into --out."
         ),
     )
     demo.add_argument("--task", type=Path, default=DEMO_TASK, help=f"default {DEMO_TASK}")

@@ -55,8 +55,8 @@ async def _run(text: str) -> tuple[TaskReport, SimCell]:
 def _overshoot_bound_deg(step: dict[str, Any]) -> float:
     """The tilt after the detected change: the detector's delay (k + eps + 1 samples at 10 ms),
     two ticks, and the stop ramp at ``stop_decel_deg_s2``."""
-    speed, slope = step["tilt"]["speed_deg_s"], step["detect"]["slope"]
-    delay_s = (slope["k"] + slope["eps_search"] + 1) * 0.01 + 0.02
+    speed, slope = float(step["tilt"]["speed_deg_s"]), step["detect"]["slope"]
+    delay_s = (int(slope["k"]) + int(slope["eps_search"]) + 1) * 0.01 + 0.02
     return speed * delay_s + speed**2 / (2 * ControlConfig().stop_decel_deg_s2)
 
 

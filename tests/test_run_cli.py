@@ -11,13 +11,15 @@ import cv2
 import numpy as np
 import pytest
 
-from dlod.cli import main
+from dlod.cli import DEMO_TASK, main
+from dlod.record.plot import contacts_label
 from dlod.record.reader import read_recording
 from dlod.record.schema import EVENTS, STATE, TRUTH, feature_topic
 from tests.foxglove import validate_recording
 
 ROOT = Path(__file__).parents[1]
 RETREAT = ROOT / "examples" / "tasks" / "retreat.json"
+GROOVE_TASK = ROOT / "examples" / "tasks" / "hose_into_groove.json"
 
 
 def test_a_task_runs_on_the_simulated_cell_and_everything_is_recorded(tmp_path, capsys):
@@ -94,22 +96,27 @@ def test_the_demo_writes_a_recording_and_a_plot(tmp_path, capsys):
     assert (out / "demo.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_the_plots_truth_band_names_each_contact_with_its_type():
+    assert contacts_label(["E/groove.F1", "V/groove.F2"]) == "E/F1 & V/F2"
+    assert contacts_label(["E/groove.F1", "E/groove.F2"]) == "E/F1 & E/F2"  # not the same
+    assert contacts_label(["V/F"]) == "V/F"
+    assert contacts_label([]) == "N"
+
+
 def test_the_demo_says_where_its_task_is(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)  # not the repository: the default task is not here
     assert main(["demo"]) == 2
     assert "run dlod demo in the repository, or give --task" in capsys.readouterr().err
 
 
-def test_the_readme_main_job_is_the_demo_and_the_demo_task_succeeds(tmp_path, capsys, monkeypatch):
+def test_the_readme_main_job_is_the_demo_of_the_papers_groove_task():
     readme = (ROOT / "README.md").read_text()
     command = readme.split("<!-- main-command -->")[1].split("```")[1]
     assert command.strip().endswith(".venv/bin/dlod demo")
-    monkeypatch.chdir(ROOT)  # where the README's command runs
-    assert main(["demo", "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert "3 steps on groove-insertion" in out
-    assert out.count("ok   ") == 6  # three steps, live and in the report
-    assert "task succeeded" in out
+    # the default task, run from the repository as the README's command does: the one
+    # tests/test_groove_task.py runs to its end (80 s) and checks against the ground truth;
+    # the demo's own path (the run, the recording, the plot) is the test above's
+    assert ROOT / DEMO_TASK == GROOVE_TASK
 
 
 def test_a_run_watching_vision_records_the_frames_as_jpeg(tmp_path, capsys):

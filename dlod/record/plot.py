@@ -5,6 +5,7 @@ over a whole task.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -130,7 +131,23 @@ def _truth(axes: Axes, recording: Recording, t0: float, end: float) -> None:
         state = str(data.get("state"))
         colour = STATE_COLOURS.get(state, "#eeeeee")
         axes.axvspan(t, t_next, color=colour, linewidth=0)
-        names = " & ".join(c.split(".")[-1] if "." in c else c for c in data.get("contacts", []))
+        if k > 0:
+            axes.axvline(t, color="white", linewidth=0.5)  # a change within one state's colour
+        label = contacts_label(data.get("contacts", []))
         if t_next - t > 0.02 * max(end, 1e-9):
-            axes.text((t + t_next) / 2, 0.5, names or "N", ha="center", va="center", fontsize=7)
+            axes.text((t + t_next) / 2, 0.5, label, ha="center", va="center", fontsize=7)
+        elif k == len(changes) - 1:  # where the run ended: labelled however short
+            axes.text(end, 0.5, f"{label} ", ha="right", va="center", fontsize=7)
     axes.set_xlim(0, end)
+
+
+def contacts_label(contacts: Sequence[str]) -> str:
+    """``E/groove.F1 & V/groove.F2`` as ``E/F1 & V/F2`` (the obstacle left out), or ``N``."""
+    short = [_without_obstacle(contact) for contact in contacts]
+    return " & ".join(short) or "N"
+
+
+def _without_obstacle(contact: str) -> str:
+    kind, _, primitive = contact.rpartition("/")
+    name = primitive.rsplit(".", 1)[-1]
+    return f"{kind}/{name}" if kind else name
