@@ -75,6 +75,10 @@ fixed: no plant rolls."""
 
 RESTART_S = 1.0  # wall time between an RSI run's end and the next RSI_ON
 WAIT_POLL_S = 0.001
+GIL_SWITCH_INTERVAL_S = 0.0005
+"""How long the physics thread may hold the GIL while the robot's or the sensor's thread waits
+for it (Python's default is 5 ms): their threads wake for a datagram or a poll and must answer
+within a fraction of the robot's cycle, while the physics steps back to back when behind."""
 
 
 @dataclass(frozen=True)
@@ -415,6 +419,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     found = scenarios()
     if args.scenario not in found:
         parser.error(f"no scenario {args.scenario!r}; `python -m fakes.scenarios list` names them")

@@ -1,11 +1,12 @@
 """The paper's groove task on the simulated tilting cell, end to end.
 
 ``examples/tasks/hose_into_groove.json`` on ``groove-insertion-tilt``, in simulated time, as
-``dlod run --sim`` runs it (about 130 s of the cell, 80 s here). Every step ends in its state,
-recognised from the wrist sensor and confirmed by the ground truth: the trigger tilt about E1
-stops within 0.1 degree of E3's coming, the slide off E1 against F1 is recognised by the hose's
-ringing (``dlod.contact.ft_table.SLIDE_OFF_TABLE``), and the end lying down on F2 by the slight
-upward bend of |M| that the last step's long windows see (2.5 % of the tilt's own slope).
+``dlod run --sim`` runs it (about 130 s of the cell, 60 s here). Every step ends in its state,
+confirmed by the ground truth; the transitions the wrist sensor shows are recognised from it:
+the lay onto E1, the slide off E1 against F1 by the hose's ringing
+(``dlod.contact.ft_table.SLIDE_OFF_TABLE``), and the end lying down on F2 by the slight upward
+bend of |M| that the last step's long windows see (2.5 % of the tilt's own slope). The trigger,
+E3 while E1 is kept, shows in no sensor of this cell (README): its step tilts a fixed angle.
 """
 
 from __future__ import annotations
@@ -71,19 +72,16 @@ def test_the_groove_task_succeeds_and_the_truth_confirms_every_step():
     assert [r.truth for r in steps] == [E1, E1, BOTH, BOTH, ON_F1, ON_F1, ON_F2]
     assert [r.recognised for r in steps if r.transition.endswith(("E/E", "E/F"))] == [
         "E/E",  # onto E1
-        "E/E",  # E3, the second contact (the trigger), while E1 is kept
         "E/F",  # off E1 against F1
         "E/F",  # F2, the second contact, while F1 is kept
     ]
     assert [r.unit for r in steps] == ["mm", "mm", "deg", "deg", "mm", "mm", "deg"]
-    trigger = steps[2]
-    assert trigger.overshoot is not None
-    assert 0 < trigger.overshoot <= 0.1  # deg past the detected change
+    assert [r.skill for r in steps[1:4]] == ["move_keeping"] * 3  # blind: press, trigger, tilt
     onto_f2 = steps[6]
     assert onto_f2.overshoot is not None
     assert 0 < onto_f2.overshoot <= _overshoot_bound_deg(task["steps"][6])  # 1.13 deg
     tilted = [r.travel or 0.0 for r in steps if r.unit == "deg"]
-    assert tilted[1] == pytest.approx(12.0)
+    assert tilted[:2] == pytest.approx([6.95, 12.0])
     assert 6 < tilted[2] < 15  # stopped at F2, after its detection began
     b_rad = cell.plant.tilt_target_rad()  # RSI's B, what the drives were sent last
     assert b_rad == pytest.approx(math.radians(sum(tilted)), abs=math.radians(0.01))

@@ -120,7 +120,7 @@ def test_every_example_validates_and_checks_clean_against_its_cell(path):
     report = check_file(path)
     assert report.cell is not None
     assert report.cell.source.endswith("cell.toml [robot]")
-    blind = [("steps", 1), ("steps", 3)] if path.stem == "hose_into_groove" else []  # presses
+    blind = [("steps", k) for k in (1, 2, 3)] if path.stem == "hose_into_groove" else []
     assert [(f.severity, f.pointer) for f in report.findings] == [
         (Severity.WARNING, at) for at in blind
     ]
@@ -132,11 +132,12 @@ def test_the_groove_example_is_the_papers_sequence_with_tilts():
     task = load_task(EXAMPLES / "tasks" / "hose_into_groove.json").model
     moving = [s for s in task.steps if s.skill != "wait_stable"]
     ends = [str(s.expect) for s in moving if s.expect is not None]
-    assert [str(task.initial_state), *ends] == list(PAPER_SEQUENCE)
+    trigger = PAPER_SEQUENCE[2]  # E3 shows in no sensor: reached by a fixed tilt, unwatched
+    assert [str(task.initial_state), *ends] == [s for s in PAPER_SEQUENCE if s != trigger]
     assert [s.skill for s in task.steps] == [
         "establish_contact",
         "move_keeping",  # press on: E1 loaded, so that tilting about it keeps it
-        "move_until",
+        "move_keeping",  # the tilt onto E3 (tests/test_groove_task.py: the truth has it)
         "move_keeping",
         "establish_contact",
         "wait_stable",  # the hose rings against F1

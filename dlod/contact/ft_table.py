@@ -117,7 +117,10 @@ the trigger of the next motion): the kept contact already loads the sensor, so |
 rise or fall (b any) when the new one begins; the new one stiffens the DLO against the motion,
 bending |M| upwards (slope after it rising, c = d = 1), without a jump. |F| is left free (it is
 noise under the cell's sensor); an oscillation is no new contact. Checked on the groove
-(``groove-insertion``: E/E1 kept, E3 comes at L(0,1,1,1)); one scenario is all there is."""
+(``groove-insertion``: E/E1 kept, E3 pressed on by lowering comes at L(0,1,1,1)) and on the
+tilting groove's last contact (``groove-insertion-tilt``: E/F1 kept, the end lying down on F2
+bends |M| up by 2.5 %, L(0,1,1,1) with 2 s windows). On the tilting groove E3 comes with no
+change at all (README, "Running a task"): a new contact need not show."""
 
 
 SLIDE_OFF_TABLE = SignatureTable.parse(
