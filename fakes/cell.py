@@ -153,7 +153,7 @@ class Cell:
         self._angle_servos = FineInterpolation(
             np.array([self._yaw_rad, self._tilt_rad]), config.robot.cycle_s
         )  # the drives interpolate the turns too
-        self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
+        self._wrench: tuple[float, ...] | None = None  # of the current step, when first read
         self._schedule = FaultSchedule(config.faults.ft)
         self.truth: list[tuple[float, GroundTruth]] = []
         self.late_s = 0.0  # realtime: how far the physics fell behind the wall clock, at most
@@ -258,7 +258,7 @@ class Cell:
                 tilt if self._tilt_joint else None,
             )
             self.plant.step()
-            self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
+            self._wrench = None  # the sensor's next reading computes it (a poll is 2-5 steps)
             truth = self.plant.ground_truth()
         if truth.contacts != self.truth[-1][1].contacts:
             self._record(truth)
@@ -285,7 +285,10 @@ class Cell:
 
     def wrench(self) -> tuple[float, ...]:
         """Fx, Fy, Fz (N), Tx, Ty, Tz (N·m) on the wrist sensor now: noise-free, frame S."""
-        return self._wrench
+        with self._lock:
+            if self._wrench is None:
+                self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
+            return self._wrench
 
     def write_reference(self, path: Path) -> None:
         """Write the cell camera's view of the cell without the DLO (a PNG) to ``path``."""

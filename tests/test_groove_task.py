@@ -1,7 +1,7 @@
 """The paper's groove task on the simulated tilting cell, end to end.
 
 ``examples/tasks/hose_into_groove.json`` on ``groove-insertion-tilt``, in simulated time, as
-``dlod run --sim`` runs it (about 130 s of the cell, 60 s here). Every step ends in its state,
+``dlod run --sim`` runs it (about 130 s of the cell, a minute here). Every step ends in its state,
 confirmed by the ground truth; the transitions the wrist sensor shows are recognised from it:
 the lay onto E1, the slide off E1 against F1 by the hose's ringing
 (``dlod.contact.ft_table.SLIDE_OFF_TABLE``), and the end lying down on F2 by the slight upward

@@ -114,7 +114,7 @@ def test_the_readme_main_job_is_the_demo_of_the_papers_groove_task():
     command = readme.split("<!-- main-command -->")[1].split("```")[1]
     assert command.strip().endswith(".venv/bin/dlod demo")
     # the default task, run from the repository as the README's command does: the one
-    # tests/test_groove_task.py runs to its end (80 s) and checks against the ground truth;
+    # tests/test_groove_task.py runs to its end (a minute) and checks against the ground truth;
     # the demo's own path (the run, the recording, the plot) is the test above's
     assert ROOT / DEMO_TASK == GROOVE_TASK
 

@@ -193,7 +193,9 @@ def test_sigterm_stops_the_robot_with_a_ramp_and_closes_the_recording(tmp_path, 
     cruise, last = moving[len(moving) // 2], moving[-1]
     assert speeds[cruise] == pytest.approx(1.0, abs=0.15)  # 1 mm/s down
     assert speeds[cruise:].max() < 1.2  # no jump on the way to standstill
-    assert speeds[-1] < speeds[cruise]  # the last window ends at rest (the ramp: 2 ms)
+    # the ramp (500 mm/s² from 1 mm/s) takes 2 ms, within a robot cycle, and the recording ends
+    # a tick after it: its poses cannot show the ramp (the last 0.1 s window is cruise as much
+    # as any other, and comparing it with one was a coin toss); they show that it ends smoothly
     assert abs(z[-1] - z[-2]) <= 0.0121  # no more than one cycle's step at 1 mm/s at the end
     assert last > cruise
 
