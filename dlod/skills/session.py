@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import sys
 from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -271,6 +272,7 @@ async def _session(
         raise ConfigError(None, "give --config CELL.toml (or --sim)", key="config")
     frames = options.record is not None
     async with driver_session(config, control, vision=watches_vision(task), frames=frames) as cell:
+        gc.freeze()  # as dlod serve: start-up's objects are never scanned again, shorter pauses
         yield cell
 
 
