@@ -24,9 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dlod.control.clock import SimulatedClock
-from dlod.control.loop import ControlLoop, TickContext
-from dlod.control.safety import ControlConfig, SafetyMonitor
+from dlod.control.loop import TickContext
+from dlod.control.safety import ControlConfig
 from dlod.features.stream import FeatureStream
 from dlod.skills.runner import TaskReport, TaskRunner
 from dlod.skills.task_file import parse_task
@@ -77,14 +76,10 @@ class LastStepWatch:
     def __call__(self, context: TickContext) -> None:
         if self.step != self.steps - 1:
             return
-        if self.truth_t_s is None and _contacts(self.cell, context.now_s) == ON_F2:
+        if self.truth_t_s is None and self.cell.truth_at(context.now_s).text() == ON_F2:
             self.truth_t_s = context.now_s
             self.truth_deg = context.sampler.offset[4] - self.b_start
         self.changes += [event.change_t_s for event in context.events]
-
-
-def _contacts(cell: SimCell, t_s: float) -> str:
-    return " & ".join(sorted(str(c) for c in cell.truth_at(t_s).contacts)) or "N"
 
 
 def run(speed_deg_s: float, start_after_deg: float) -> Row:
@@ -112,15 +107,12 @@ def run(speed_deg_s: float, start_after_deg: float) -> Row:
 
 async def _run(text: str, steps: int) -> tuple[TaskReport, LastStepWatch]:
     cell = SimCell(scenarios()["groove-insertion-tilt"])
-    stream = FeatureStream()
-    cell.connect(stream)
-    clock = SimulatedClock(0.01, start_s=cell.now_s(), on_advance=cell.advance_to)
-    loop = ControlLoop(clock, cell, stream, SafetyMonitor(ControlConfig()))
+    loop = cell.control_loop(ControlConfig())
     watch = LastStepWatch(cell, steps)
     loop.add_listener(watch)
 
     def truth(t_s: float) -> str:
-        return _contacts(cell, t_s)
+        return cell.truth_at(t_s).text()
 
     runner = TaskRunner(loop, material="hose", truth=truth, on_start=watch.started)
     return await runner.run(parse_task(text).model), watch

@@ -3,10 +3,7 @@
 ::
 
     cell = SimCell(scenarios()["arch-onto-ceiling"])
-    stream = FeatureStream()
-    cell.connect(stream)
-    clock = SimulatedClock(0.01, start_s=cell.now_s(), on_advance=cell.advance_to)
-    ControlLoop(clock, cell, stream, safety)  # the loop sees the cell like the drivers
+    loop = cell.control_loop(ControlConfig())  # the loop sees the cell like the drivers
 
 :meth:`SimCell.advance_to` runs the plant to a time in its 1 ms steps and, on their own
 schedules, what the real devices would deliver: a robot cycle every ``robot_cycle_s`` (the
@@ -33,6 +30,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from dlod.control.clock import SimulatedClock
+from dlod.control.loop import ControlLoop
+from dlod.control.safety import ControlConfig, SafetyMonitor
 from dlod.control.sampler import MotionSampler
 from dlod.drivers.kuka_rsi.codec import RobState
 from dlod.features.stream import FeatureStream
@@ -117,6 +117,14 @@ class SimCell:
     def connect(self, stream: FeatureStream) -> None:
         """Feed F/T samples (and vision features) to ``stream`` from now on."""
         self._stream = stream
+
+    def control_loop(self, control: ControlConfig) -> ControlLoop:
+        """The control loop on this cell in simulated time (``control.period_s``), with a new
+        feature stream connected and ``control``'s limits."""
+        stream = FeatureStream()
+        self.connect(stream)
+        clock = SimulatedClock(control.period_s, start_s=self.now_s(), on_advance=self.advance_to)
+        return ControlLoop(clock, self, stream, SafetyMonitor(control))
 
     def now_s(self) -> float:
         """Scenario time: simulated seconds since the cell started."""

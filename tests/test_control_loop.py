@@ -9,11 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from dlod.control.clock import SimulatedClock
 from dlod.control.loop import ControlLoop, Outcome, TickContext
-from dlod.control.safety import ControlConfig, SafetyMonitor
+from dlod.control.safety import ControlConfig
 from dlod.control.trajectory import LinearMove, Move, Phase, TiltMove
-from dlod.features.stream import FeatureStream
 from dlod.skills.runner import TaskRunner
 from dlod.skills.task_file import parse_task
 from fakes.scenarios.catalog import scenarios
@@ -42,10 +40,7 @@ class MoveOnce:
 
 
 def loop_on(cell: SimCell, **limits: object) -> ControlLoop:
-    stream = FeatureStream()
-    cell.connect(stream)
-    clock = SimulatedClock(0.01, start_s=cell.now_s(), on_advance=cell.advance_to)
-    return ControlLoop(clock, cell, stream, SafetyMonitor(ControlConfig.model_validate(limits)))
+    return cell.control_loop(ControlConfig.model_validate(limits))
 
 
 @pytest.fixture(scope="module")

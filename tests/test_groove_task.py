@@ -19,13 +19,9 @@ from typing import Any
 
 import pytest
 
-from dlod.control.clock import SimulatedClock
-from dlod.control.loop import ControlLoop
-from dlod.control.safety import ControlConfig, SafetyMonitor
-from dlod.features.stream import FeatureStream
+from dlod.control.safety import ControlConfig
 from dlod.skills.runner import TaskReport, TaskRunner
 from dlod.skills.task_file import parse_task
-from fakes.plant.truth import GroundTruth
 from fakes.scenarios.catalog import scenarios
 from fakes.sim import SimCell
 
@@ -35,21 +31,14 @@ ON_F1 = "E/groove.F1 & V/groove.F2"  # its end on the floor too, as the plant se
 ON_F2 = "E/groove.F1 & E/groove.F2"  # lying on the floor
 
 
-def _contacts(truth: GroundTruth) -> str:
-    return " & ".join(sorted(str(c) for c in truth.contacts)) or "N"
-
-
 async def _run(text: str) -> tuple[TaskReport, SimCell]:
     cell = SimCell(scenarios()["groove-insertion-tilt"])
-    stream = FeatureStream()
-    cell.connect(stream)
-    clock = SimulatedClock(0.01, start_s=cell.now_s(), on_advance=cell.advance_to)
-    loop = ControlLoop(clock, cell, stream, SafetyMonitor(ControlConfig()))
 
     def truth(t_s: float) -> str:
-        return _contacts(cell.truth_at(t_s))
+        return cell.truth_at(t_s).text()
 
-    report = await TaskRunner(loop, material="hose", truth=truth).run(parse_task(text).model)
+    runner = TaskRunner(cell.control_loop(ControlConfig()), material="hose", truth=truth)
+    report = await runner.run(parse_task(text).model)
     return report, cell
 
 

@@ -113,8 +113,7 @@ class SimSession:
 
     def truth(self, t_s: float) -> str:
         """The simulated contacts, ``E/groove.E1 & E/groove.E3``, or ``N``."""
-        _, contacts = self.truth_contacts(t_s)
-        return " & ".join(contacts) or "N"
+        return self.sim.truth_at(t_s).text()
 
     def truth_contacts(self, t_s: float) -> tuple[str, Sequence[str]]:
         found = self.sim.truth_at(t_s).to_dict()

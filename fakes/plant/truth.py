@@ -44,6 +44,10 @@ class GroundTruth:
         """N, a single contact's state, or None for a double contact."""
         return state_of(self.contacts)
 
+    def text(self) -> str:
+        """The contacts as a task names them, ``E/groove.E1 & E/groove.E3``, or ``N``."""
+        return " & ".join(sorted(str(c) for c in self.contacts)) or "N"
+
     def to_dict(self) -> dict[str, object]:
         """``state`` as its name (``"E/E"``, ``"N"``, or ``"double"``) and the contacts."""
         state = self.state

@@ -18,10 +18,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from dlod.control.clock import SimulatedClock
-from dlod.control.loop import ControlLoop
-from dlod.control.safety import ControlConfig, SafetyMonitor
-from dlod.features.stream import FeatureStream
+from dlod.control.safety import ControlConfig
 from dlod.skills.runner import StepResult, TaskReport, TaskRunner
 from dlod.skills.task_file import parse_task
 from fakes.scenarios.catalog import scenarios
@@ -73,12 +70,8 @@ async def run_skills(scenario: Scenario, *, fine_interpolation: bool = True) -> 
     task = scenario_task(scenario)
     loaded = parse_task(json.dumps(task))
     cell = SimCell(scenario, fine_interpolation=fine_interpolation)
-    stream = FeatureStream()
-    cell.connect(stream)
-    clock = SimulatedClock(0.01, start_s=cell.now_s(), on_advance=cell.advance_to)
-    loop = ControlLoop(clock, cell, stream, SafetyMonitor(ControlConfig()))
     runner = TaskRunner(
-        loop,
+        cell.control_loop(ControlConfig()),
         material=scenario.material.name,
         truth=lambda t: _state(cell, t),
     )
