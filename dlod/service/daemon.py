@@ -28,7 +28,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import datetime
-import gc
 import itertools
 import os
 import time
@@ -169,8 +168,7 @@ class Daemon:
                 devices=session.devices,
             )
             idle.add_listener(self._on_tick)
-            self._realtime()
-            gc.freeze()  # what start-up allocated is never collected: shorter pauses
+            self._realtime()  # driver_session froze start-up's objects out of the GC's scans
             self.journal.log(Priority.INFO, f"ready: {self.config}, socket {self.service.socket}")
             self.notifier.ready(self._status_line())
             with on_signals(self.stop):

@@ -144,7 +144,8 @@ async def driver_session(
     config: Path, control: ControlConfig, *, vision: bool, frames: bool = False
 ) -> AsyncIterator[Session]:
     """Open the cell's drivers (robot, F/T, and with ``vision`` the vision worker) until the
-    end; ``frames``: the vision worker also sends its frames as JPEG (to record them)."""
+    end; ``frames``: the vision worker also sends its frames as JPEG (to record them). What
+    start-up allocated is frozen out of the garbage collector's scans (``gc.freeze``)."""
     from dlod.drivers.ft_sensor import FtConfig, FtDriver
     from dlod.drivers.kuka_rsi import RsiConfig, RsiEndpoint
 
@@ -163,6 +164,7 @@ async def driver_session(
             worker = await stack.enter_async_context(_vision_worker(config, frames))
             stack.push_async_callback(_forward_vision(worker, stream))
         cell = DriverCell(endpoint, ft, worker)
+        gc.freeze()  # start-up's objects are never scanned again: the loop's collections are short
         yield _Drivers(cell, WallClock(control.period_s), stream, worker)
 
 
@@ -271,7 +273,6 @@ async def _session(
         raise ConfigError(None, "give --config CELL.toml (or --sim)", key="config")
     frames = options.record is not None
     async with driver_session(config, control, vision=watches_vision(task), frames=frames) as cell:
-        gc.freeze()  # as dlod serve: start-up's objects are never scanned again, shorter pauses
         yield cell
 
 
