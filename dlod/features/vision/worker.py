@@ -35,12 +35,12 @@ import pickle
 import signal
 import struct
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.context import SpawnContext, SpawnProcess
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import cv2
 import numpy as np
@@ -283,13 +283,23 @@ class VisionWorker(Device[VisionSample]):
     async def take_reference(self, timeout_s: float = 5.0) -> int:
         """Use the next frame as the reference image (the cell must be empty); its index.
 
+        Returns once that frame's sample has arrived, so :meth:`next_sample` gives no sample
+        of an earlier frame (one the child finished before the request) after it.
+
         :raises ~dlod.errors.DeviceTimeoutError: the child did not confirm within ``timeout_s``.
         :raises ~dlod.errors.LinkLostError: the worker has ended.
         """
         self._raise_if_over()
+        started_s = time.monotonic()
         if self._control is not None:
             self._control.send(("reference",))
         index: int = await self._await_reply("reference", timeout_s)
+        left_s = max(0.0, timeout_s - (time.monotonic() - started_s))
+        await self._wait_for(
+            lambda: self._latest is not None and self._latest.index >= index,
+            left_s,
+            "the reference frame's sample",
+        )
         return index
 
     @property
@@ -314,16 +324,13 @@ class VisionWorker(Device[VisionSample]):
         :raises ~dlod.errors.LinkLostError: the worker has ended (closed, died, the camera
             failed or the recording ran out); the message says which.
         """
-        try:
-            async with asyncio.timeout(timeout_s):
-                while self._latest is None or self._sequence == self._taken:
-                    self._raise_if_over()
-                    self._wake.clear()
-                    await self._wake.wait()
-        except TimeoutError:
-            raise DeviceTimeoutError(self.name, "a new sample", timeout_s or 0.0) from None
+        await self._wait_for(
+            lambda: self._latest is not None and self._sequence != self._taken,
+            timeout_s,
+            "a new sample",
+        )
         self._taken = self._sequence
-        return self._latest
+        return cast(VisionSample, self._latest)  # not None: the condition said so
 
     def __aiter__(self) -> AsyncIterator[VisionSample]:
         return self._samples()
@@ -381,6 +388,19 @@ class VisionWorker(Device[VisionSample]):
             raise self._not_open()
         if self._ended is not None:
             raise LinkLostError(self.name, self._ended)
+
+    async def _wait_for(
+        self, condition: Callable[[], bool], timeout_s: float | None, what: str
+    ) -> None:
+        """Until ``condition()`` holds after a sample or message; the worker's end raises."""
+        try:
+            async with asyncio.timeout(timeout_s):
+                while not condition():
+                    self._raise_if_over()
+                    self._wake.clear()
+                    await self._wake.wait()
+        except TimeoutError:
+            raise DeviceTimeoutError(self.name, what, timeout_s or 0.0) from None
 
     async def _await_reply(self, kind: str, timeout_s: float) -> Any:  # noqa: ANN401 - per kind
         """The payload of the child's next ``kind`` message; an error or the child's end raise."""
