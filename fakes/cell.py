@@ -12,8 +12,9 @@ the tool: the cell opens the A correction to +-``YAW_CORRECTION_DEG`` and the pl
 follows the robot's A. When it has a tilt joint (``groove-insertion-tilt``), RSI's B (about the
 base Y axis) tilts the tool the same way, within +-``TILT_CORRECTION_DEG``.
 
-- ``--realtime`` (default): the physics runs in its own thread paced to the wall clock, the
-  robot on absolute 12 ms deadlines; F/T sensor and camera on the monotonic clock.
+- ``--realtime`` (default): the physics runs in its own process paced to the wall clock
+  (:mod:`fakes.plant.process`), the robot on absolute 12 ms deadlines; F/T sensor and camera on
+  the monotonic clock.
 - ``--fast``: simulated time. The robot runs in lockstep (a cycle ends when its answer has come)
   and each cycle advances the physics to the cycle's time; F/T sensor and camera run on
   simulated time.
@@ -36,8 +37,9 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from types import FrameType, TracebackType
 from typing import TextIO
@@ -51,7 +53,9 @@ from fakes.ft_sensor.device import FakeFtSensor, FtSensorConfig
 from fakes.ft_sensor.slcan import SlcanAdapter
 from fakes.ft_sensor.socketcand import SocketcandHub
 from fakes.ft_sensor.virtual import VirtualBusSensor
-from fakes.plant.motion import FineInterpolation
+from fakes.plant.drives import Drives
+from fakes.plant.plant import Plant
+from fakes.plant.process import PlantProcess, PlantStart, TruthChange
 from fakes.plant.truth import GroundTruth
 from fakes.robot import FakeRobot, RobotConfig, SimulatedClock, TimeMode
 from fakes.robot.config import Pose6
@@ -75,10 +79,13 @@ fixed: no plant rolls."""
 
 RESTART_S = 1.0  # wall time between an RSI run's end and the next RSI_ON
 WAIT_POLL_S = 0.001
+FOLLOW_POLL_S = 0.05  # realtime: how often the physics' pace is looked at
+BEHIND_WARNING_S = 0.02  # realtime: physics this far behind the wall clock is logged
+WARN_EVERY_S = 5.0  # at most one such warning in this long
 GIL_SWITCH_INTERVAL_S = 0.0005
-"""How long the physics thread may hold the GIL while the robot's or the sensor's thread waits
-for it (Python's default is 5 ms): their threads wake for a datagram or a poll and must answer
-within a fraction of the robot's cycle, while the physics steps back to back when behind."""
+"""How long one of the cell's threads may hold the GIL while another waits for it (Python's
+default is 5 ms): the robot's and the sensor's threads wake for a datagram or a poll and must
+answer within a fraction of the robot's cycle, while the camera's renders for milliseconds."""
 
 
 @dataclass(frozen=True)
@@ -133,30 +140,34 @@ class Cell:
 
     ``with Cell(config) as cell:`` starts everything; ``cell.endpoints`` says where each device
     listens; ``cell.truth`` holds every change of contacts with its scenario time.
+
+    A real-time cell's plant steps in a child process (:class:`~fakes.plant.process.
+    PlantProcess`), which the cell's threads only read and command; a lockstep cell's steps in
+    the robot's thread, each cycle up to the cycle's time, and :attr:`plant` is open to look at.
     """
 
     def __init__(self, config: CellConfig, truth_out: TextIO | None = None) -> None:
         self.config = config
         self.truth_out = truth_out  # every change of contacts as a JSON line, if given
-        self.plant = start(config.scenario)
-        self._zero_s = self.plant.time_s
-        self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._target = self.plant.flange_target_w_m()
-        self._servos = FineInterpolation(self._target, config.robot.cycle_s)
-        self._yaw_rad = self.plant.yaw_target_rad()
-        self._yaw_joint = self.plant.config.yaw_joint
+        cycle_s = config.robot.cycle_s
+        self._process: PlantProcess | None = None  # realtime
+        self._lockstep: _LockstepPlant | None = None
+        self._physics: PlantProcess | _LockstepPlant  # the one of them, for what both do
+        if config.realtime:
+            self._physics = self._process = PlantProcess(config.scenario, cycle_s)
+        else:
+            self._physics = self._lockstep = _LockstepPlant(config.scenario, cycle_s)
+        begun = self._physics.start()
+        self._target = np.array(begun.flange_target_w_m)
+        self._yaw_rad = begun.yaw_target_rad
+        self._yaw_joint = begun.yaw_joint
         self._start_a_deg = config.robot.start_pose[3]  # the robot's A at plant yaw 0
-        self._tilt_rad = self.plant.tilt_target_rad()
-        self._tilt_joint = self.plant.config.tilt_joint
+        self._tilt_rad = begun.tilt_target_rad
+        self._tilt_joint = begun.tilt_joint
         self._start_b_deg = config.robot.start_pose[4]  # the robot's B at plant tilt 0
-        self._angle_servos = FineInterpolation(
-            np.array([self._yaw_rad, self._tilt_rad]), config.robot.cycle_s
-        )  # the drives interpolate the turns too
-        self._wrench: tuple[float, ...] | None = None  # of the current step, when first read
         self._schedule = FaultSchedule(config.faults.ft)
         self.truth: list[tuple[float, GroundTruth]] = []
-        self.late_s = 0.0  # realtime: how far the physics fell behind the wall clock, at most
         self.robot_runs: list[list[str]] = []  # the pendant of every RSI run that ended
         clock = time.monotonic if config.realtime else self.now_s
         self.sensor = FakeFtSensor(self.wrench, config.ft, clock=clock)
@@ -165,11 +176,26 @@ class Cell:
         self._server: MjpegServer | None = None
         self._robot: FakeRobot | None = None
         self._threads: list[threading.Thread] = []
-        self._record(self.plant.ground_truth())
+        self._record(0.0, begun.truth)
+
+    @property
+    def plant(self) -> Plant:
+        """The plant of a lockstep cell (``realtime=False``), to look at between cycles.
+
+        :raises RuntimeError: for a real-time cell, whose plant runs in its own process.
+        """
+        if self._lockstep is None:
+            raise RuntimeError("a real-time cell's plant runs in its own process")
+        return self._lockstep.plant
+
+    @property
+    def late_s(self) -> float:
+        """Realtime: how far the physics fell behind the wall clock so far, at most."""
+        return self._physics.late_s
 
     def now_s(self) -> float:
         """Scenario time: simulated seconds since the cell started."""
-        return self.plant.time_s - self._zero_s
+        return self._physics.now_s()
 
     @property
     def endpoints(self) -> dict[str, str]:
@@ -194,8 +220,8 @@ class Cell:
             renderer = Renderer(cell_camera())
             self._camera = FakeCamera(self._scene, renderer, clock=camera_clock).start()
             self._server = MjpegServer(self._camera, port=self.config.camera_port).start()
-        if self.config.realtime:
-            self._spawn(self._run_physics, "fake cell: physics")
+        if self._process is not None:
+            self._spawn(partial(self._follow_physics, self._process), "fake cell: truth, faults")
         self._spawn(self._run_robot, "fake cell: RSI runs")
         return self
 
@@ -212,6 +238,7 @@ class Cell:
             if closable is not None:
                 closable.close()
         self._server = self._camera = self._link = None
+        self._physics.close()
 
     def wait(self, seconds: float) -> None:
         """Let ``seconds`` of scenario time pass (or return when the cell is closed)."""
@@ -232,47 +259,46 @@ class Cell:
 
     # -- physics ----------------------------------------------------------------------------
 
-    def _run_physics(self) -> None:
-        """Keep simulated time with the wall clock: each step at its time, steps back to back
-        while behind."""
-        offset = time.monotonic() - self.now_s()
+    def _follow_physics(self, physics: PlantProcess) -> None:
+        """Realtime: record the child's changes of contacts, apply the faults due and say when
+        the physics falls behind the wall clock."""
+        warned_s = -math.inf
         while not self._stop.is_set():
-            ahead = self.now_s() + offset - time.monotonic()
-            if ahead > 0:
-                time.sleep(ahead)
-            else:
-                self.late_s = max(self.late_s, -ahead)
-            self._step()
+            fault_in_s = self._schedule.next_s() - self.now_s()
+            change = physics.next_event(min(FOLLOW_POLL_S, max(0.0, fault_in_s)))
+            if change is not None:
+                self._record(change.t_s, change.truth)
+            self._apply_due_faults()
+            pace = physics.pace()
+            if pace.behind_s > BEHIND_WARNING_S and time.monotonic() > warned_s + WARN_EVERY_S:
+                warned_s = time.monotonic()
+                logger.warning(
+                    "physics %.3f s behind the wall clock (a step takes %.2f ms): the cell "
+                    "runs slower than real time, so the sensor sees a slowed world",
+                    pace.behind_s,
+                    1000.0 * pace.step_cost_s,
+                )
 
-    def _advance_to(self, time_s: float) -> None:
-        while self.now_s() < time_s and not self._stop.is_set():
-            self._step()
+    def _advance_to(self, physics: _LockstepPlant, time_s: float) -> None:
+        """Lockstep: step the plant up to ``time_s``, applying the faults due at each step."""
+        for change in physics.steps_to(time_s):
+            if change is not None:
+                self._record(change.t_s, change.truth)
+            self._apply_due_faults()
+            if self._stop.is_set():
+                return
 
-    def _step(self) -> None:
-        with self._lock:
-            target = self._servos.at(self.now_s())
-            yaw, tilt = self._angle_servos.at(self.now_s()).tolist()
-            self.plant.command_flange(
-                target,
-                yaw if self._yaw_joint else None,
-                tilt if self._tilt_joint else None,
-            )
-            self.plant.step()
-            self._wrench = None  # the sensor's next reading computes it (a poll is 2-5 steps)
-            truth = self.plant.ground_truth()
-        if truth.contacts != self.truth[-1][1].contacts:
-            self._record(truth)
-        for fault, active in self._schedule.due(self.now_s()):
-            self._apply(fault, active)
-
-    def _record(self, truth: GroundTruth) -> None:
-        t = round(self.now_s(), 6)
-        self.truth.append((t, truth))
-        line = json.dumps({"t": t, **truth.to_dict()})
+    def _record(self, t_s: float, truth: GroundTruth) -> None:
+        self.truth.append((t_s, truth))
+        line = json.dumps({"t": t_s, **truth.to_dict()})
         logger.info("truth %s", line)
         if self.truth_out is not None:
             self.truth_out.write(line + "\n")
             self.truth_out.flush()
+
+    def _apply_due_faults(self) -> None:
+        for fault, active in self._schedule.due(self.now_s()):
+            self._apply(fault, active)
 
     def _apply(self, fault: FtFault, active: bool) -> None:
         logger.warning("F/T fault %s %s at %.3f s", fault, "on" if active else "off", self.now_s())
@@ -285,10 +311,7 @@ class Cell:
 
     def wrench(self) -> tuple[float, ...]:
         """Fx, Fy, Fz (N), Tx, Ty, Tz (N·m) on the wrist sensor now: noise-free, frame S."""
-        with self._lock:
-            if self._wrench is None:
-                self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
-            return self._wrench
+        return self._physics.wrench()
 
     def write_reference(self, path: Path) -> None:
         """Write the cell camera's view of the cell without the DLO (a PNG) to ``path``."""
@@ -299,8 +322,7 @@ class Cell:
             raise OSError(f"cannot write {path}")
 
     def _scene(self) -> SceneSnapshot:
-        with self._lock:
-            return self.plant.scene()
+        return self._physics.scene()
 
     # -- devices ----------------------------------------------------------------------------
 
@@ -357,11 +379,11 @@ class Cell:
         self._target = pose[:3] / 1000.0
         self._yaw_rad = math.radians(pose[3] - self._start_a_deg)
         self._tilt_rad = math.radians(pose[4] - self._start_b_deg)
-        with self._lock:
-            self._servos.new_cycle(self.now_s(), self._target)
-            self._angle_servos.new_cycle(self.now_s(), np.array([self._yaw_rad, self._tilt_rad]))
-        if not self.config.realtime:
-            self._advance_to(time_s)
+        if self._process is not None:  # time_s is the cycle's start on the monotonic clock
+            self._process.new_cycle(self._target, self._yaw_rad, self._tilt_rad, time_s)
+        elif self._lockstep is not None:  # the physics waits for the robot: now is its time
+            self._lockstep.new_cycle(self._target, self._yaw_rad, self._tilt_rad)
+            self._advance_to(self._lockstep, time_s)
 
     def _spawn(self, target: Callable[[], None], name: str) -> None:
         thread = threading.Thread(target=self._guarded, args=(target,), name=name, daemon=True)
@@ -399,6 +421,57 @@ def _open(config: RobotConfig, axis: int, range_deg: float) -> RobotConfig:
 def _pose6(values: list[float]) -> Pose6:
     x, y, z, a, b, c = values
     return (x, y, z, a, b, c)
+
+
+class _LockstepPlant:
+    """A lockstep cell's plant, stepped by the robot's thread: :class:`PlantProcess`'s
+    interface in process, read by the sensor's and the camera's threads under a lock."""
+
+    def __init__(self, scenario: Scenario, cycle_s: float) -> None:
+        self.plant = start(scenario)
+        self._drives = Drives(self.plant, cycle_s)
+        self._lock = threading.Lock()
+        self._wrench: tuple[float, ...] | None = None  # of the current step, once read
+        self._contacts = self.plant.ground_truth().contacts
+        self.late_s = 0.0  # never behind: it has no wall clock
+
+    def start(self) -> PlantStart:
+        """The start values (the plant is at rest already)."""
+        return PlantStart.of(self.plant)
+
+    def now_s(self) -> float:
+        return self._drives.now_s()
+
+    def wrench(self) -> tuple[float, ...]:
+        """The current step's wrench, computed at its first reading (a poll is 2-5 steps)."""
+        with self._lock:
+            if self._wrench is None:
+                self._wrench = tuple(float(v) for v in self.plant.wrench_sensor())
+            return self._wrench
+
+    def scene(self) -> SceneSnapshot:
+        with self._lock:
+            return self.plant.scene()
+
+    def new_cycle(self, target_w_m: NDArray[np.float64], yaw_rad: float, tilt_rad: float) -> None:
+        with self._lock:
+            self._drives.new_cycle(target_w_m, yaw_rad, tilt_rad)
+
+    def steps_to(self, time_s: float) -> Iterator[TruthChange | None]:
+        """Step up to ``time_s``; after each step the change of contacts it made, if any."""
+        while self.now_s() < time_s:
+            with self._lock:
+                self._drives.step()
+                self._wrench = None
+                truth = self.plant.ground_truth()
+            if truth.contacts == self._contacts:
+                yield None
+            else:
+                self._contacts = truth.contacts
+                yield TruthChange(round(self.now_s(), 6), truth)
+
+    def close(self) -> None:
+        """Nothing to stop: the robot's thread steps it."""
 
 
 class _ScenarioClock:

@@ -16,6 +16,7 @@ fault lasts to the end); every other item is the robot's, as
 from __future__ import annotations
 
 import enum
+import math
 import re
 from dataclasses import dataclass, replace
 
@@ -128,6 +129,10 @@ class FaultSchedule:
             key=lambda event: (event[0], event[2], not event[1]),
         )
         self._next = 0
+
+    def next_s(self) -> float:
+        """When the next start or end is due (scenario time; inf when none is left)."""
+        return self._events[self._next][0] if self._next < len(self._events) else math.inf
 
     def due(self, time_s: float) -> list[tuple[FtFault, bool]]:
         """The starts (True) and ends (False) at or before ``time_s`` not yet returned."""

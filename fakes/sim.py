@@ -37,7 +37,7 @@ from dlod.control.sampler import MotionSampler
 from dlod.drivers.kuka_rsi.codec import RobState
 from dlod.features.stream import FeatureStream
 from fakes.ft_sensor.device import FakeFtSensor, FtSensorConfig
-from fakes.plant.motion import FineInterpolation
+from fakes.plant.drives import Drives
 from fakes.plant.plant import Plant
 from fakes.plant.truth import GroundTruth
 from fakes.scenarios.scenario import Scenario, start
@@ -86,13 +86,11 @@ class SimCell:
         self.sampler = MotionSampler(robot_cycle_s)
         self._start_w_m = self.plant.flange_target_w_m()
         self._target_w_m = self._start_w_m.copy()
-        self._servos = FineInterpolation(self._start_w_m, robot_cycle_s)
-        self._fine = fine_interpolation
+        self._drives = Drives(self.plant, robot_cycle_s, fine=fine_interpolation)
         self._yaw_rad = 0.0
         self._turns = self.plant.config.yaw_joint  # the RSI's A turns the tool
         self._tilt_rad = 0.0
         self._tilts = self.plant.config.tilt_joint  # the RSI's B tilts it
-        self._angle_servos = FineInterpolation(np.zeros(2), robot_cycle_s)  # yaw, tilt (rad)
         self._wrench_s = self.plant.wrench_sensor()
         self.sensor = FakeFtSensor(lambda: self._wrench_s.tolist(), ft, clock=self.now_s)
         self._bias = self._initial_bias()
@@ -134,13 +132,7 @@ class SimCell:
         """Run the plant and the devices' schedules up to ``t_s``."""
         while self.now_s() + 0.5 * self._step_s < t_s:
             self._devices_due()
-            yaw, tilt = self._servo_angles_rad()
-            self.plant.command_flange(
-                self._servo_target_w_m(),
-                yaw if self._turns else None,
-                tilt if self._tilts else None,
-            )
-            self.plant.step()
+            self._drives.step()
             self._wrench_s = self.plant.wrench_sensor()
             self._note_truth()
 
@@ -195,17 +187,6 @@ class SimCell:
             return False
         return True
 
-    def _servo_target_w_m(self) -> NDArray[np.float64]:
-        """The cycle's target, or with fine interpolation the way to it so far."""
-        return self._servos.at(self.now_s()) if self._fine else self._target_w_m
-
-    def _servo_angles_rad(self) -> tuple[float, float]:
-        """The cycle's yaw and tilt, or with fine interpolation the way to them so far."""
-        if not self._fine:
-            return self._yaw_rad, self._tilt_rad
-        yaw, tilt = self._angle_servos.at(self.now_s()).tolist()
-        return yaw, tilt
-
     def _robot_cycle(self, now: float) -> None:
         self._ipoc += 1
         step = self.sampler(RobState(str(self._ipoc)))
@@ -215,8 +196,7 @@ class SimCell:
                 self._yaw_rad += math.radians(step[3])
             if self._tilts:
                 self._tilt_rad += math.radians(step[4])
-        self._servos.new_cycle(now, self._target_w_m)
-        self._angle_servos.new_cycle(now, np.array([self._yaw_rad, self._tilt_rad]))
+        self._drives.new_cycle(self._target_w_m, self._yaw_rad, self._tilt_rad)
         self._done("robot", now)
 
     def _ft_sample(self, now: float) -> None:
