@@ -12,7 +12,8 @@ Two measurements, both with the process pinned to one core:
    threads included, with real clients in a child process on the other core (an RSI driver
    answering every cycle, a python-can socketcand client polling gauges every millisecond,
    OpenCV reading the MJPEG stream). Reported as the share of its core the cell used while
-   keeping real time; ``1 / share`` is how much faster it could run.
+   keeping real time, its physics process (which shares the core) included; ``1 / share`` is
+   how much faster it could run.
 
     python bench/plant_bench.py           # every hose scenario in one thread, ~2 min
     python bench/plant_bench.py --quick   # two scenarios
@@ -29,6 +30,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import mujoco
 
@@ -150,9 +152,10 @@ def _bench_cell(scenario: Scenario, client_core: int) -> None:
         child = subprocess.Popen(command)
         os.sched_setaffinity(child.pid, {client_core})
         cell.wait(2.0)  # clients connected
-        cpu, wall, steps = time.process_time(), time.monotonic(), cell.now_s()
+        physics = cell.physics_pid
+        cpu, wall, steps = _cpu_s(physics), time.monotonic(), cell.now_s()
         cell.wait(CELL_SECONDS)
-        cpu, wall = time.process_time() - cpu, time.monotonic() - wall
+        cpu, wall = _cpu_s(physics) - cpu, time.monotonic() - wall
         simulated = cell.now_s() - steps
         late, runs = cell.late_s, len(cell.robot_runs)
         child.terminate()
@@ -161,6 +164,15 @@ def _bench_cell(scenario: Scenario, client_core: int) -> None:
     print(f"cell ({scenario.name}), {wall:.1f} s wall, {simulated:.1f} s simulated")
     print(f"CPU share of its core: {share:.2f}, so {1 / share:.2f}x real time possible")
     print(f"physics at most {1000 * late:.1f} ms behind the wall clock; RSI runs ended: {runs}")
+
+
+def _cpu_s(physics_pid: int | None) -> float:
+    """CPU seconds of this process and of the cell's physics process (Linux ``/proc``)."""
+    cpu = time.process_time()
+    if physics_pid is not None:
+        fields = Path(f"/proc/{physics_pid}/stat").read_text().rpartition(")")[2].split()
+        cpu += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+    return cpu
 
 
 def _clients(rsi_port: str, can_port: str, camera_url: str) -> None:

@@ -189,6 +189,11 @@ class Cell:
         return self._lockstep.plant
 
     @property
+    def physics_pid(self) -> int | None:
+        """The process id of a real-time cell's physics (None for a lockstep cell)."""
+        return None if self._process is None else self._process.pid
+
+    @property
     def late_s(self) -> float:
         """Realtime: how far the physics fell behind the wall clock so far, at most."""
         return self._physics.late_s
@@ -267,7 +272,7 @@ class Cell:
             fault_in_s = self._schedule.next_s() - self.now_s()
             change = physics.next_event(min(FOLLOW_POLL_S, max(0.0, fault_in_s)))
             if change is not None:
-                self._record(change.t_s, change.truth)
+                self._record(change.t_s, change.truth, change.monotonic_s)
             self._apply_due_faults()
             pace = physics.pace()
             if pace.behind_s > BEHIND_WARNING_S and time.monotonic() > warned_s + WARN_EVERY_S:
@@ -288,9 +293,10 @@ class Cell:
             if self._stop.is_set():
                 return
 
-    def _record(self, t_s: float, truth: GroundTruth) -> None:
+    def _record(self, t_s: float, truth: GroundTruth, monotonic_s: float | None = None) -> None:
         self.truth.append((t_s, truth))
-        line = json.dumps({"t": t_s, **truth.to_dict()})
+        when = {"t": t_s} if monotonic_s is None else {"t": t_s, "monotonic_s": monotonic_s}
+        line = json.dumps({**when, **truth.to_dict()})
         logger.info("truth %s", line)
         if self.truth_out is not None:
             self.truth_out.write(line + "\n")

@@ -14,22 +14,35 @@ import pytest
 LEAK_GRACE_S = 1.0  # threads and sockets a test closed get this long to be gone
 
 
+OPT_IN = {
+    "hardware": "needs real hardware: run with --hardware",
+    "long_hil": "minutes in real time, needs a machine the fake cell keeps pace on: --long-hil",
+}
+"""The markers whose tests run only when asked for, and why they are skipped otherwise."""
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption(
         "--hardware",
         action="store_true",
         help="also run the tests marked hardware (they need the cell's real devices)",
     )
+    parser.addoption(
+        "--long-hil",
+        action="store_true",
+        help="also run the tests marked long_hil (the groove task on the fake cell, 2.5 min)",
+    )
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Skip the tests marked ``hardware`` unless ``--hardware`` was given."""
-    if config.getoption("--hardware"):
-        return
-    skip = pytest.mark.skip(reason="needs real hardware: run with --hardware")
-    for item in items:
-        if "hardware" in item.keywords:
-            item.add_marker(skip)
+    """Skip the tests of each opt-in marker unless its option was given."""
+    for marker, reason in OPT_IN.items():
+        if config.getoption(f"--{marker.replace('_', '-')}"):
+            continue
+        skip = pytest.mark.skip(reason=reason)
+        for item in items:
+            if marker in item.keywords:
+                item.add_marker(skip)
 
 
 def open_sockets() -> set[str]:

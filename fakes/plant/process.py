@@ -7,19 +7,22 @@ about 0.5 ms of every 1 ms step, the robot's and the sensor's threads wait for i
 loop). Here the physics has a process of its own. The cell's process talks to it through
 
 - a shared array, written under its lock after every step: the plant time, how far the steps
-  fell behind the wall clock at most, and the wrench on the sensor;
-- a pipe of robot cycles (each cycle's targets, cell to child);
+  are behind the wall clock (now and at most), a step's cost, and the wrench on the sensor;
+- a pipe of robot cycles (each cycle's targets and its start on the robot's clock, cell to
+  child; the drives take each up ``DRIVE_DELAY_S`` after its start);
 - a pipe for the camera's scene requests, answered between two steps;
 - a pipe of events (ready with the start values, every change of contacts, an error; child
   to cell).
 
 Nothing here holds the GIL of the cell's process longer than a pipe write or an array copy.
+Where the machine allows it (root, or CAP_SYS_NICE) the child runs at a lower niceness.
 """
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import os
 import signal
 import threading
 import time
@@ -45,6 +48,10 @@ DRIVE_DELAY_S = 0.004
 """How long after its start on the robot's clock a cycle's targets reach the drives: longer
 than a cycle's message takes to come here, so every cycle's line starts on time and the servos
 follow the robot's path exactly, whatever the jitter of the robot's thread and the pipe."""
+PHYSICS_NICE = -10
+"""The child's niceness change: where the machine allows it, the kernel prefers the physics,
+whose steps must keep the wall clock's pace, over the cell's threads and the controller, which
+wait most of the time anyway."""
 STEP_COST_SMOOTHING = 0.001  # of the step's cost's moving average: about a second of steps
 _TIME, _BEHIND, _LATE, _COST, _WRENCH = 0, 1, 2, 3, slice(4, 10)  # the shared array's fields
 _SHARED_LENGTH = 10
@@ -90,10 +97,12 @@ class PhysicsPace:
 
 @dataclass(frozen=True)
 class TruthChange:
-    """The contacts changed at ``t_s`` (plant time since the start)."""
+    """The contacts changed at ``t_s`` (plant time since the start); a real-time plant also
+    says when on ``time.monotonic``, the clock a controller on this machine stamps with."""
 
     t_s: float
     truth: GroundTruth
+    monotonic_s: float | None = None
 
 
 class PlantProcess:
@@ -230,6 +239,8 @@ def _child_main(
 ) -> None:
     """The child: rest the plant, say ready, then step until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C in a terminal is the cell's to handle
+    with contextlib.suppress(OSError):  # not allowed (not root, no CAP_SYS_NICE): as it is
+        os.nice(PHYSICS_NICE)
     try:
         plant = start(scenario)
         begun = PlantStart.of(plant)
@@ -300,7 +311,8 @@ class _Stepper:
         truth = drives.plant.ground_truth()
         if truth.contacts != self._truth.contacts:
             self._truth = truth
-            self._events.send(("truth", TruthChange(round(drives.now_s(), 6), truth)))
+            change = TruthChange(round(drives.now_s(), 6), truth, round(time.monotonic(), 6))
+            self._events.send(("truth", change))
         cost_s = time.perf_counter() - began
         self._step_cost_s += STEP_COST_SMOOTHING * (cost_s - self._step_cost_s)
         self.publish()

@@ -75,7 +75,9 @@ def fake_cell(
             cell.stdout.close()
 
 
-def dlod_run(task: Path, config: Path, record: Path) -> subprocess.CompletedProcess[str]:
+def dlod_run(
+    task: Path, config: Path, record: Path, timeout_s: float = RUN_TIMEOUT_S
+) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [
             sys.executable,
@@ -84,7 +86,7 @@ def dlod_run(task: Path, config: Path, record: Path) -> subprocess.CompletedProc
         ],
         capture_output=True,
         text=True,
-        timeout=RUN_TIMEOUT_S,
+        timeout=timeout_s,
         cwd=ROOT,
         env=os.environ | {"PYTHONUNBUFFERED": "1"},
     )
