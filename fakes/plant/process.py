@@ -224,8 +224,8 @@ class PlantProcess:
         try:
             message: tuple[str, Any] = self._events.recv()
         except (EOFError, OSError):
-            code = self._process.exitcode
-            return ("ended", f"it ended (exit code {code})")
+            self._process.join(STOP_TIMEOUT_S)  # its pipe closes just before it can be waited for
+            return ("ended", f"it ended (exit code {self._process.exitcode})")
         return message
 
 
@@ -251,6 +251,8 @@ def _child_main(
     except Exception:  # noqa: BLE001 - reported to the cell, which stops; the child ends
         with contextlib.suppress(OSError):
             events.send(("error", traceback.format_exc(limit=5)))
+        return
+    os._exit(0)  # told to stop: nothing to flush, and tearing down MuJoCo's model takes 0.2 s
 
 
 class _Stepper:

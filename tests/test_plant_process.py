@@ -1,0 +1,61 @@
+"""The real-time cell's physics in its own process (``fakes.plant.process``), driven directly."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from fakes.plant.process import PhysicsError, PlantProcess
+from fakes.scenarios.catalog import scenarios
+
+CYCLE_S = 0.012
+
+
+def test_the_drives_follow_cycles_sent_late_and_the_plant_keeps_the_wall_clock():
+    physics = PlantProcess(scenarios()["arch-onto-ceiling"], CYCLE_S)
+    begun = physics.start()
+    try:
+        target_w_m = np.array(begun.flange_target_w_m)
+        before_w_m = physics.scene().flange_w_m
+        first_s, plant_first_s = time.monotonic(), physics.now_s()
+        rng = np.random.default_rng(1)
+        for k in range(1, 101):  # 4 mm down (away from the ceiling) in 1.2 s
+            cycle_start_s = first_s + k * CYCLE_S
+            late_s = rng.uniform(0.0, 0.003)  # each cycle's message 0-3 ms after its start
+            time.sleep(max(0.0, cycle_start_s + late_s - time.monotonic()))
+            target_w_m[2] -= 0.00004
+            physics.new_cycle(target_w_m, 0.0, 0.0, cycle_start_s)
+        time.sleep(0.3)  # the servos settle
+        after_w_m = physics.scene().flange_w_m
+        wall_s, plant_s = time.monotonic() - first_s, physics.now_s() - plant_first_s
+        wrench = physics.wrench()
+    finally:
+        physics.close()
+    assert after_w_m - before_w_m == pytest.approx([0.0, 0.0, -0.004], abs=1e-4)
+    assert plant_s == pytest.approx(wall_s, abs=0.1)  # paced to the wall clock
+    assert len(wrench) == 6
+    assert all(math.isfinite(v) for v in wrench)
+
+
+def test_a_physics_process_that_dies_is_reported_and_closes_cleanly():
+    physics = PlantProcess(scenarios()["end-onto-face"], CYCLE_S)
+    physics.start()
+    assert physics.pid is not None
+    os.kill(physics.pid, signal.SIGKILL)
+    with pytest.raises(PhysicsError, match="exit code -9"):
+        _events_until_the_end(physics)
+    physics.close()
+    physics.close()  # again: nothing happens
+    with pytest.raises(PhysicsError, match="ended"):
+        physics.scene()
+
+
+def _events_until_the_end(physics: PlantProcess) -> None:
+    """Read its events (changes of contacts made before it died come first) until it raises."""
+    for _ in range(1000):
+        physics.next_event(5.0)
