@@ -15,7 +15,8 @@ loop). Here the physics has a process of its own. The cell's process talks to it
   to cell).
 
 Nothing here holds the GIL of the cell's process longer than a pipe write or an array copy.
-Where the machine allows it (root, or CAP_SYS_NICE) the child runs at a lower niceness.
+The child runs at the usual priority: at niceness -10 (or SCHED_RR) it took the CPU from the
+controller under test, whose F/T samples then went stale (``ft_max_age_s``).
 """
 
 from __future__ import annotations
@@ -48,10 +49,6 @@ DRIVE_DELAY_S = 0.004
 """How long after its start on the robot's clock a cycle's targets reach the drives: longer
 than a cycle's message takes to come here, so every cycle's line starts on time and the servos
 follow the robot's path exactly, whatever the jitter of the robot's thread and the pipe."""
-PHYSICS_NICE = -10
-"""The child's niceness change: where the machine allows it, the kernel prefers the physics,
-whose steps must keep the wall clock's pace, over the cell's threads and the controller, which
-wait most of the time anyway."""
 STEP_COST_SMOOTHING = 0.001  # of the step's cost's moving average: about a second of steps
 _TIME, _BEHIND, _LATE, _COST, _WRENCH = 0, 1, 2, 3, slice(4, 10)  # the shared array's fields
 _SHARED_LENGTH = 10
@@ -239,8 +236,6 @@ def _child_main(
 ) -> None:
     """The child: rest the plant, say ready, then step until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C in a terminal is the cell's to handle
-    with contextlib.suppress(OSError):  # not allowed (not root, no CAP_SYS_NICE): as it is
-        os.nice(PHYSICS_NICE)
     try:
         plant = start(scenario)
         begun = PlantStart.of(plant)
