@@ -21,9 +21,10 @@ base Y axis) tilts the tool the same way, within +-``TILT_CORRECTION_DEG``.
 
 An RSI run ends at a fault, a Stop, or after ``Timeout`` cycles without answers (so at once when
 nobody answers); the cell logs the pendant message and starts RSI again after ``RESTART_S``, as
-a KRL program looping over RSI_ON and RSI_OFF does. ``--can`` is ``socketcand:HOST:PORT``,
-``slcan:pty``, ``slcan:tcp:PORT`` or ``virtual:CHANNEL`` (python-can's in-process bus, for
-tests that build a :class:`Cell` themselves).
+a KRL program looping over RSI_ON and RSI_OFF does. The robot's send faults apply to the first
+run that was answered. ``--can`` is ``socketcand:HOST:PORT``, ``slcan:pty``, ``slcan:tcp:PORT``
+or ``virtual:CHANNEL`` (python-can's in-process bus, for tests that build a :class:`Cell`
+themselves).
 """
 
 from __future__ import annotations
@@ -343,11 +344,14 @@ class Cell:
         return VirtualBusSensor(self.sensor, link.channel)
 
     def _run_robot(self) -> None:
-        """RSI runs one after another, each from where the last one left the flange."""
-        first = True
+        """RSI runs one after another, each from where the last one left the flange.
+
+        The robot's send faults apply to the first run that was answered: runs that timed out
+        before the peer came up (it may take seconds to start) do not use them up.
+        """
+        answered = False
         while not self._stop.is_set():
-            robot = self._new_robot(first)
-            first = False
+            robot = self._new_robot(with_faults=not answered)
             self._robot = robot
             try:
                 robot.start()
@@ -355,11 +359,12 @@ class Cell:
                     pass
             finally:
                 robot.close()
+            answered = answered or robot.status().stats.answers > 0
             self.robot_runs.append(robot.pendant)
             logger.warning("RSI run ended: %s", " | ".join(robot.pendant[-3:]))
             self._stop.wait(RESTART_S)
 
-    def _new_robot(self, first: bool) -> FakeRobot:
+    def _new_robot(self, with_faults: bool) -> FakeRobot:
         base = self.config.robot
         x, y, z = (1000.0 * self._target).tolist()
         a = self._start_a_deg + math.degrees(self._yaw_rad)
@@ -369,7 +374,7 @@ class Cell:
             address=self.config.rsi_address,
             start_pose=(x, y, z, a, b, base.start_pose[5]),
             time_mode=TimeMode.PACED if self.config.realtime else TimeMode.LOCKSTEP,
-            faults=self.config.faults.robot if first else (),
+            faults=self.config.faults.robot if with_faults else (),
         )
         if self._yaw_joint and base.correction_lower[3] == base.correction_upper[3] == 0.0:
             config = _open(config, 3, YAW_CORRECTION_DEG)

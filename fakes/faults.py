@@ -3,7 +3,8 @@
 ``--faults`` takes comma-separated items. Items starting with ``ft.`` are the F/T sensor's,
 ``ft.KIND[=VALUE]@AT_S[:FOR_S]`` with times in seconds of scenario time (without ``:FOR_S`` a
 fault lasts to the end); every other item is the robot's, as
-:func:`fakes.robot.parse_send_faults` reads them (``drop@100:5``, cycles). F/T kinds:
+:func:`fakes.robot.parse_send_faults` reads them (``drop@100:5``, cycles of the first RSI run
+that the peer answers). F/T kinds:
 
 - ``silent``: the board answers nothing and streams nothing (power lost);
 - ``drop-second``: gauge readings lose their second frame;

@@ -198,6 +198,34 @@ def test_realtime_cell_streams_frames_and_keeps_sending(driver):
     assert cell.now_s() > 0.4  # 40 cycles of 12 ms passed in simulated time too
 
 
+def test_the_robots_send_faults_apply_until_a_run_is_answered(driver):
+    scenario = scenarios()["end-onto-face"]
+    faults = parse_cell_faults("drop@20:*")  # from cycle 20 on, the robot sends nothing
+    config = CellConfig(
+        scenario, driver.address, CanLink.parse("virtual:cell-late"), None, faults=faults
+    )
+    first_ipoc = config.robot.ipoc_start
+    with Cell(config) as cell:
+        while not cell.robot_runs:  # the first run times out: its datagrams wait unread
+            cell.wait(0.1)
+        runs: list[list[int]] = []
+        while len(runs) < 3 and not (runs and len(runs[-1]) > 100):  # a third run, or no drop
+            data, source = driver.sock.recvfrom(65535)
+            ipoc = IPOC.search(data)
+            assert ipoc is not None, data
+            cycle = int(ipoc[1]) - first_ipoc
+            if cycle == 0:
+                runs.append([])
+            runs[-1].append(cycle)
+            if len(runs) > 1:  # answer from the second run on, as a peer that came up late
+                reply = f'<Sen Type="ImFree"><IPOC>{ipoc[1].decode()}</IPOC></Sen>'
+                driver.sock.sendto(reply.encode(), source)
+    unanswered, answered, *after = runs
+    assert unanswered == list(range(20))
+    assert answered == list(range(20))  # the fault was not spent on the run nobody answered
+    assert after == [[0]]  # the one after has none
+
+
 def test_a_scheduled_silence_of_the_sensor_is_felt_on_the_bus():
     scenario = scenarios()["end-onto-face"]
     faults = parse_cell_faults("ft.silent@0.1:0.3")

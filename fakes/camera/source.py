@@ -139,6 +139,15 @@ class FakeCamera:
             self._new_frame.notify_all()
         if self._thread is not None:
             self._thread.join()
+            self._thread = None
+            if self.frames_skipped:
+                rendered = self._latest.index + 1 if self._latest is not None else 0
+                _logger.warning(
+                    "fake camera: %d frames rendered, %d ticks skipped (rendering took longer "
+                    "than a period)",
+                    rendered,
+                    self.frames_skipped,
+                )
 
     def __enter__(self) -> FakeCamera:
         return self.start()

@@ -118,7 +118,12 @@ def test_the_example_task_succeeds_on_the_fake_cell_and_the_truth_confirms_it(tm
     assert ended.data["motion"] == "stopped"
 
 
-DOWN = {"direction": [0, 0, -1], "max_travel_mm": 25, "timeout_s": 60}  # away from the face
+DOWN = {  # away from the face; detection only from 20 mm, after the faults at 9 s
+    "direction": [0, 0, -1],
+    "max_travel_mm": 25,
+    "timeout_s": 60,
+    "detect": {"features": ["ft.M_abs"], "preset": "derived", "start_after_mm": 20},
+}
 BLIND_UP = {"detect": {"features": ["ft.M_abs"], "preset": "derived", "start_after_mm": 7.9}}
 
 
@@ -223,7 +228,11 @@ def test_the_vision_worker_sees_the_fake_cells_camera_against_its_empty_cell(tmp
     samples = recording.of("/features/vision.p_v")
     valid = [m for m in samples if m.data["valid"]]
     span_s = samples[-1].data["stamp_s"] - samples[0].data["stamp_s"]
-    assert len(samples) == pytest.approx(span_s * 25, rel=0.2)  # every frame, 25 a second
+    stamps = np.array([m.data["stamp_s"] for m in samples])
+    assert np.all(np.diff(stamps) > 0)  # each sample a frame of its own, in capture order
+    # a stream, most of the 25 frames a second; how many the fake camera renders in time on a
+    # loaded machine varies (in CI 0.72 of them), the worker's own rate is bench/vision_bench.py
+    assert len(samples) >= 0.5 * span_s * 25
     assert len(valid) >= 0.8 * len(samples)  # one hose, found against the empty cell
     frames = recording.of(CAMERA)  # the worker's JPEG, the newest at each control tick
     ticks = [m.log_time_ns for m in recording.of(POSE)]
