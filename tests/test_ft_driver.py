@@ -246,7 +246,9 @@ async def test_a_dropped_second_frame_is_reported_and_polling_goes_on(ft, sensor
     assert event.error is not None
     await wait_event(ft, FtEventKind.TIMEOUT)
     sensor.faults.drop_second_gauge_frame = False
-    await ft.next_sample()
+    # the request in flight when the fault ends may still time out, and the next one waits a
+    # reply timeout more for its late reply: two timeouts and a period, with room for a busy CI
+    await ft.next_sample(timeout_s=1.0)
     assert ft.stats().incomplete >= 1
 
 

@@ -118,7 +118,10 @@ def test_the_example_task_succeeds_on_the_fake_cell_and_the_truth_confirms_it(tm
     assert ended.data["motion"] == "stopped"
 
 
-DOWN = {  # away from the face; detection only from 20 mm, after the faults at 9 s
+# away from the face, detecting only from 20 mm: after the faults at 9 s (or SIGTERM at 4 s), so
+# that no false alarm on the noise of free motion ends the move first (|M|'s dm_ratio reached
+# 1.36 in free motion in real-time runs, against 0.68 at most in simulation)
+DOWN = {
     "direction": [0, 0, -1],
     "max_travel_mm": 25,
     "timeout_s": 60,
@@ -165,7 +168,7 @@ def test_a_fault_during_a_move_stops_it_with_a_clear_report_and_a_complete_recor
 def test_sigterm_stops_the_robot_with_a_ramp_and_closes_the_recording(tmp_path, ports):
     rsi, can = ports
     task = json.loads(EXAMPLE_TASK.read_text())
-    task["steps"][0].update(direction=[0, 0, -1], max_travel_mm=25, timeout_s=60)
+    task["steps"][0].update(DOWN)
     task["cell"]["config"] = None
     task_path = tmp_path / "down.json"
     task_path.write_text(json.dumps(task))
