@@ -192,6 +192,12 @@ def _add_run(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         "--simulation", metavar="NAME", help="with --sim: the simulated cell (a scenario name)"
     )
     run.add_argument("--record", type=Path, metavar="RUN.mcap", help="record the run (MCAP)")
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="SCHED_FIFO and mlockall once the drivers are open, as dlod serve's [service] "
+        "realtime (needs LimitRTPRIO/LimitMEMLOCK or root; refused, a warning)",
+    )
     run.set_defaults(handler=_run)
 
 
@@ -206,6 +212,7 @@ def _run(args: argparse.Namespace) -> int:
         sim=args.sim,
         simulation=args.simulation,
         record=args.record,
+        realtime=args.realtime,
     )
     return _run_reporting(lambda: asyncio.run(run(options)), "run")
 

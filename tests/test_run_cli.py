@@ -84,6 +84,8 @@ def test_run_needs_a_cell(tmp_path, capsys):
     path.write_text(json.dumps(task))
     assert main(["run", str(path), "--sim"]) == 2
     assert "no simulated cell 'no-such-cell'" in capsys.readouterr().err
+    assert main(["run", str(RETREAT), "--sim", "--realtime"]) == 2  # simulated time: no drivers
+    assert "--realtime is for a cell's drivers (--config), not --sim" in capsys.readouterr().err
 
 
 def test_the_demo_writes_a_recording_and_a_plot(tmp_path, capsys):

@@ -179,12 +179,19 @@ def test_the_journal_takes_the_drivers_log_records():
 
 
 def test_realtime_scheduling_is_taken_or_its_refusal_named():
-    """In a child process: SCHED_FIFO must not leak into the test run."""
+    """In a child process: SCHED_FIFO must not leak into the test run. The thread started
+    before (as the F/T driver's reader is) gets it too; one started after does not."""
     script = (
-        "import os; from dlod.service.realtime import enter_realtime\n"
-        "refused = enter_realtime(10)\n"
-        "policy = os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK\n"
-        "print(policy == os.SCHED_FIFO, refused)\n"
+        "import os, threading; from dlod.service.realtime import enter_realtime\n"
+        "go = threading.Event(); before = threading.Thread(target=go.wait); before.start()\n"
+        "try:\n"
+        "    refused = enter_realtime(10)\n"
+        "    after = threading.Thread(target=go.wait); after.start()\n"
+        "    ids = [0, before.native_id, after.native_id]\n"
+        "    policies = [os.sched_getscheduler(i) & ~os.SCHED_RESET_ON_FORK for i in ids]\n"
+        "finally:\n"
+        "    go.set()\n"
+        "print(policies == [os.SCHED_FIFO, os.SCHED_FIFO, os.SCHED_OTHER], refused)\n"
     )
     done = subprocess.run(
         [sys.executable, "-c", script], capture_output=True, text=True, timeout=30, check=True

@@ -84,6 +84,7 @@ class RunOptions:
     sim: bool = False
     simulation: str | None = None  # overrides the task's cell.simulation
     record: Path | None = None  # the MCAP file; None: next to nothing (not recorded)
+    realtime: bool = False  # SCHED_FIFO and mlockall once the drivers are open (not with sim)
 
 
 class SimSession:
@@ -256,7 +257,17 @@ async def run(options: RunOptions, out: TextIO | None = None) -> int:
         config = (options.task.parent / task.cell.config).resolve()
     control = control_config(config)
     async with _session(options, task, config, control) as session:
+        if options.realtime:
+            _enter_realtime(out)
         return await run_on(session, task, options, control, out)
+
+
+def _enter_realtime(out: TextIO) -> None:
+    """As the daemon does with ``[service] realtime``: refused, say so and run on."""
+    from dlod.service.realtime import DEFAULT_RT_PRIORITY, enter_realtime
+
+    for problem in enter_realtime(DEFAULT_RT_PRIORITY):
+        out.write(f"warning: realtime: {problem}; running without it\n")
 
 
 @contextlib.asynccontextmanager
@@ -264,6 +275,8 @@ async def _session(
     options: RunOptions, task: TaskFile, config: Path | None, control: ControlConfig
 ) -> AsyncIterator[Session]:
     if options.sim:
+        if options.realtime:
+            raise ConfigError(None, "--realtime is for a cell's drivers (--config), not --sim")
         simulation = options.simulation or task.cell.simulation
         if simulation is None:
             raise ConfigError(options.task, "no simulated cell: give --simulation NAME", "cell")

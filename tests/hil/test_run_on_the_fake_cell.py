@@ -1,6 +1,11 @@
 """Hardware in the loop: ``dlod run --config`` against ``python -m fakes.cell`` in real time,
 over the real protocols (RSI over UDP, NETCANOEM behind a socketcand hub), both in their own
-processes. The fake cell's ground truth (``--truth``) confirms what the run recognised."""
+processes. The fake cell's ground truth (``--truth``) confirms what the run recognised.
+
+dlod runs with ``--realtime``, as on a cell PC: the fakes' processes take 1.5 of this 2-core
+machine's cores (the physics alone 0.6), and without real-time priority the controller waited
+up to 90 ms for a core (``ft_max_age_s`` tripped in 3 of 14 blind moves, in none of 8 with it).
+Where SCHED_FIFO is refused, dlod warns and the tests run as before."""
 
 from __future__ import annotations
 
@@ -81,7 +86,7 @@ def dlod_run(
     return subprocess.run(
         [
             sys.executable,
-            *("-m", "dlod", "run", str(task)),
+            *("-m", "dlod", "run", str(task), "--realtime"),
             *("--config", str(config), "--record", str(record)),
         ],
         capture_output=True,
@@ -173,7 +178,7 @@ def test_sigterm_stops_the_robot_with_a_ramp_and_closes_the_recording(tmp_path, 
     task_path = tmp_path / "down.json"
     task_path.write_text(json.dumps(task))
     truth, record = tmp_path / "truth.jsonl", tmp_path / "run.mcap"
-    command = [sys.executable, "-m", "dlod", "run", str(task_path)]
+    command = [sys.executable, "-m", "dlod", "run", str(task_path), "--realtime"]
     command += ["--config", str(cell_file(tmp_path, rsi, can)), "--record", str(record)]
     for _ in fake_cell("arch-onto-ceiling", rsi, can, truth):
         run = subprocess.Popen(

@@ -67,7 +67,8 @@ def daemon(tmp_path, ports) -> Iterator[tuple[subprocess.Popen[str], Systemd, Pa
     rsi, can = ports
     config = cell_file(tmp_path, rsi, can)
     text = config.read_text()
-    config.write_text(text[: text.index("[vision]")] + text[text.index("[control]") :])
+    service = "[service]\nrealtime = true\n\n"  # as on the cell; refused, a warning only
+    config.write_text(text[: text.index("[vision]")] + service + text[text.index("[control]") :])
     systemd = Systemd(tmp_path / "notify.sock")
     env = os.environ | {"NOTIFY_SOCKET": str(systemd.path), "WATCHDOG_USEC": "1000000"}
     command = [
