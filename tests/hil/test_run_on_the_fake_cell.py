@@ -140,7 +140,9 @@ BLIND_UP = {"detect": {"features": ["ft.M_abs"], "preset": "derived", "start_aft
     [
         ("the F/T sensor goes silent", "ft.silent@9", DOWN, "", "ft_max_age_s"),
         ("the robot stops sending", "drop@750:*", DOWN, "", "robot_max_age_s"),
-        ("the arch presses too hard", "", BLIND_UP, "max_force_n = 0.12", "max_force_n"),
+        # |M| of the press passes 2e-3 N·m about 2 mm after contact; free, it stays below 1e-4
+        # (a force limit cannot show this: the board's force noise, 0.26 N, is above the press)
+        ("the arch presses too hard", "", BLIND_UP, "max_moment_nm = 0.002", "max_moment_nm"),
     ],
     ids=lambda value: value if isinstance(value, str) and " " in value else "",
 )
@@ -155,12 +157,13 @@ def test_a_fault_during_a_move_stops_it_with_a_clear_report_and_a_complete_recor
     task_path.write_text(json.dumps(task))
     config = cell_file(tmp_path, rsi, can)
     if limits:
-        config.write_text(config.read_text().replace("max_force_n = 5.0", limits))
+        config.write_text(config.read_text().replace("max_moment_nm = 0.5", limits))
     truth, record = tmp_path / "truth.jsonl", tmp_path / "run.mcap"
     for _ in fake_cell("arch-onto-ceiling", rsi, can, truth, faults=faults):
         done = dlod_run(task_path, config, record)
     assert done.returncode == 1, done.stdout + done.stderr
-    assert "FAIL 1 establish_contact" in done.stdout
+    # each fault comes a second or more into the move: the step's time counts up to the stop
+    assert re.search(r"FAIL 1 establish_contact .* \| [1-9]\d*\.\d s \| safety stop", done.stdout)
     assert f"safety stop: {limit}" in done.stdout
     assert "task FAILED" in done.stdout
     recording = read_recording(record)
