@@ -2,9 +2,9 @@
 over the real protocols (RSI over UDP, NETCANOEM behind a socketcand hub), both in their own
 processes. The fake cell's ground truth (``--truth``) confirms what the run recognised.
 
-dlod runs with ``--realtime``, as on a cell PC: the fakes' processes take 1.5 of this 2-core
-machine's cores (the physics alone 0.6), and without real-time priority the controller waited
-up to 90 ms for a core (``ft_max_age_s`` tripped in 3 of 14 blind moves, in none of 8 with it).
+dlod runs with ``--realtime``, as on a cell PC: the fakes and dlod take 1.5 of this 2-core
+machine's cores (the physics alone 0.6), and at the usual priority dlod's loop waited up to
+90 ms for a core (``ft_max_age_s`` tripped in 3 of 14 blind moves; README, "Running a task").
 Where SCHED_FIFO is refused, dlod warns and the tests run as before."""
 
 from __future__ import annotations
