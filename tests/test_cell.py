@@ -8,6 +8,7 @@ import socket
 import struct
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from dataclasses import replace
 
@@ -206,7 +207,9 @@ def test_the_robots_send_faults_apply_until_a_run_is_answered(driver):
     )
     first_ipoc = config.robot.ipoc_start
     with Cell(config) as cell:
+        deadline_s = time.monotonic() + 30.0
         while not cell.robot_runs:  # the first run times out: its datagrams wait unread
+            assert time.monotonic() < deadline_s, "the first RSI run never ended"
             cell.wait(0.1)
         runs: list[list[int]] = []
         while len(runs) < 3 and not (runs and len(runs[-1]) > 100):  # a third run, or no drop

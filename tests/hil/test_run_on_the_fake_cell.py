@@ -124,8 +124,8 @@ def test_the_example_task_succeeds_on_the_fake_cell_and_the_truth_confirms_it(tm
 
 
 # away from the face, detecting only from 20 mm: after the faults at 9 s (or SIGTERM at 4 s), so
-# that no false alarm on the noise of free motion ends the move first (|M|'s dm_ratio reached
-# 1.36 in free motion in real-time runs, against 0.68 at most in simulation)
+# that no false alarm on the noise of free motion ends the move first (in CI one did, at 6 s:
+# "M_abs=(0,0,0,-1) fits none" in state N)
 DOWN = {
     "direction": [0, 0, -1],
     "max_travel_mm": 25,
