@@ -135,12 +135,14 @@ class ControlLoop:
     async def run(self, skill: Skill) -> Outcome:
         """Run ``skill`` to its end; a trip stops the robot and ends it (not ok)."""
         context = await self._next(skill_begins=skill)
+        began_s = context.now_s
         try:
             while True:
                 trip = self._safety(context)
                 if trip is not None:
                     await self.stop_robot()
-                    return Outcome(False, f"safety stop: {trip}", trip=trip)
+                    details = {"duration_s": context.now_s - began_s}  # as a skill's own end
+                    return Outcome(False, f"safety stop: {trip}", trip=trip, details=details)
                 outcome = skill.step(context)
                 self._finish(context)
                 if outcome is not None:

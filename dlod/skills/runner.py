@@ -249,15 +249,11 @@ class TaskRunner:
         skill = self._skill(label, step, transition)
         if self.on_start is not None:
             self.on_start(index, step, self.stream)
-        started_s = self.loop.clock.now_s()
         try:
             outcome = await self.loop.run(skill)
         except SafetyLimitError as refused:  # the move would break a limit: it never started
             outcome = Outcome(False, f"refused: {refused}")
-        result = self._result(index, label, step, transition, outcome)
-        if "duration_s" not in outcome.details:  # ended by the loop (a safety stop), not the skill
-            result.duration_s = self.loop.clock.now_s() - started_s
-        return result
+        return self._result(index, label, step, transition, outcome)
 
     def _skill(
         self, label: str, step: AnyStep, transition: Transition | None
