@@ -1,7 +1,7 @@
 """The whole simulated cell: the plant with the fake robot, F/T sensor and camera around it.
 
 ``python -m fakes.cell --scenario NAME [--rsi HOST:PORT] [--can LINK] [--camera-port PORT]
-[--realtime | --fast] [--faults SPEC] [--truth FILE] [--seconds S] [--yaw]``
+[--realtime | --fast] [--priority PRIO] [--faults SPEC] [--truth FILE] [--seconds S] [--yaw]``
 
 The scenario gives the cell (material, obstacles, the DLO at rest); its scripted moves are not
 played: the flange follows the fake robot, and the robot follows the RSI corrections of whoever
@@ -14,7 +14,8 @@ base Y axis) tilts the tool the same way, within +-``TILT_CORRECTION_DEG``.
 
 - ``--realtime`` (default): the physics runs in its own process paced to the wall clock
   (:mod:`fakes.plant.process`), the robot on absolute 12 ms deadlines; F/T sensor and camera on
-  the monotonic clock.
+  the monotonic clock. ``--priority PRIO`` runs the robot and the F/T board at SCHED_FIFO PRIO
+  and the physics just below, to keep pace on a busy machine (:mod:`fakes.priority`).
 - ``--fast``: simulated time. The robot runs in lockstep (a cycle ends when its answer has come)
   and each cycle advances the physics to the cycle's time; F/T sensor and camera run on
   simulated time.
@@ -58,6 +59,7 @@ from fakes.plant.drives import Drives
 from fakes.plant.plant import Plant
 from fakes.plant.process import PlantProcess, PlantStart, TruthChange
 from fakes.plant.truth import GroundTruth
+from fakes.priority import PHYSICS_BELOW, threads_at_fifo
 from fakes.robot import FakeRobot, RobotConfig, SimulatedClock, TimeMode
 from fakes.robot.config import Pose6
 from fakes.scenarios.catalog import scenarios
@@ -131,9 +133,14 @@ class CellConfig:
     can: CanLink = field(default_factory=lambda: CanLink("socketcand", "127.0.0.1", 29536))
     camera_port: int | None = 8081  # None: no camera; 0: any free port
     realtime: bool = True
+    fifo_priority: int | None = None  # realtime: SCHED_FIFO for the devices (fakes.priority)
     faults: CellFaults = field(default_factory=CellFaults)
     ft: FtSensorConfig = PAPER_RESOLUTION
     robot: RobotConfig = field(default_factory=RobotConfig)  # address and start pose are set
+
+    def __post_init__(self) -> None:
+        if self.fifo_priority is not None and not self.realtime:
+            raise ValueError("a real-time priority is for a cell paced to the wall clock")
 
 
 class Cell:
@@ -156,7 +163,9 @@ class Cell:
         self._lockstep: _LockstepPlant | None = None
         self._physics: PlantProcess | _LockstepPlant  # the one of them, for what both do
         if config.realtime:
-            self._physics = self._process = PlantProcess(config.scenario, cycle_s)
+            priority = config.fifo_priority
+            physics_priority = None if priority is None else priority - PHYSICS_BELOW
+            self._physics = self._process = PlantProcess(config.scenario, cycle_s, physics_priority)
         else:
             self._physics = self._lockstep = _LockstepPlant(config.scenario, cycle_s)
         begun = self._physics.start()
@@ -220,7 +229,8 @@ class Cell:
 
     def start(self) -> Cell:
         """Start serving every device and running the physics."""
-        self._link = self._open_link()
+        with threads_at_fifo(self.config.fifo_priority):
+            self._link = self._open_link()
         if self.config.camera_port is not None:
             camera_clock = None if self.config.realtime else _ScenarioClock(self)
             renderer = Renderer(cell_camera())
@@ -228,7 +238,8 @@ class Cell:
             self._server = MjpegServer(self._camera, port=self.config.camera_port).start()
         if self._process is not None:
             self._spawn(partial(self._follow_physics, self._process), "fake cell: truth, faults")
-        self._spawn(self._run_robot, "fake cell: RSI runs")
+        with threads_at_fifo(self.config.fifo_priority):  # every run's robot thread inherits it
+            self._spawn(self._run_robot, "fake cell: RSI runs")
         return self
 
     def close(self) -> None:
@@ -519,6 +530,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             can=CanLink.parse(args.can),
             camera_port=None if args.camera_port < 0 else args.camera_port,
             realtime=not args.fast,
+            fifo_priority=args.priority,
             faults=parse_cell_faults(args.faults),
         )
     except ValueError as error:
@@ -557,6 +569,13 @@ def _parser() -> argparse.ArgumentParser:
     pace = parser.add_mutually_exclusive_group()
     pace.add_argument("--realtime", action="store_true", help="paced to the wall clock (default)")
     pace.add_argument("--fast", action="store_true", help="simulated time, robot in lockstep")
+    parser.add_argument(
+        "--priority",
+        type=int,
+        metavar="PRIO",
+        help="SCHED_FIFO for the robot and the F/T board, PRIO - 5 for the physics; below the "
+        "controller's (dlod run --realtime: 50), see fakes/priority.py",
+    )
     parser.add_argument("--faults", default="", help="fault spec, see fakes/faults.py")
     parser.add_argument("--truth", type=Path, help="also write the ground truth here (JSON lines)")
     parser.add_argument(

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import os
 import re
 import socket
 import struct
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import replace
@@ -23,6 +25,7 @@ import cv2
 from fakes.cell import CanLink, Cell, CellConfig
 from fakes.faults import FaultSchedule, FtFault, FtFaultKind, parse_cell_faults
 from fakes.ft_sensor.device import Opcode
+from fakes.priority import PHYSICS_BELOW, enter_fifo
 from fakes.robot import SendFaultKind
 from fakes.scenarios.catalog import scenarios
 
@@ -197,6 +200,53 @@ def test_realtime_cell_streams_frames_and_keeps_sending(driver):
     assert len(poses) == 40
     assert poses[0] == pytest.approx([0.0, 0.0, 300.0], abs=1e-3)
     assert cell.now_s() > 0.4  # 40 cycles of 12 ms passed in simulated time too
+
+
+def _fifo_granted() -> bool:
+    """Whether this process may take SCHED_FIFO (tried in a thread of its own, which ends)."""
+    result: list[str | None] = []
+    probe = threading.Thread(target=lambda: result.append(enter_fifo(1)))
+    probe.start()
+    probe.join()
+    return result == [None]
+
+
+def _policies(threads: dict[str, int]) -> dict[str, tuple[int, int]]:
+    """Each named thread's policy and real-time priority."""
+    return {
+        name: (os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK, os.sched_getparam(tid)[0])
+        for name, tid in threads.items()
+    }
+
+
+def test_a_cell_with_a_priority_runs_robot_and_board_at_fifo_and_the_physics_below(driver):
+    scenario = scenarios()["end-onto-face"]
+    config = CellConfig(
+        scenario, driver.address, CanLink.parse("socketcand:127.0.0.1:0"), 0, fifo_priority=20
+    )
+    with Cell(config) as cell:
+        driver.exchange(5)  # a run is on: its robot thread is alive
+        named = {t.name: t.native_id for t in threading.enumerate() if t.native_id is not None}
+        board = next(name for name in named if name.startswith("socketcand hub"))
+        assert cell.physics_pid is not None
+        policies = _policies(
+            {
+                "robot": named["fake-robot"],
+                "board": named[board],
+                "physics": cell.physics_pid,
+                "camera": named["fake camera: render"],
+                "caller": threading.get_native_id(),
+            }
+        )
+    fifo, other = (os.SCHED_FIFO, os.SCHED_OTHER) if _fifo_granted() else (os.SCHED_OTHER,) * 2
+    high, low = (20, 20 - PHYSICS_BELOW) if fifo == os.SCHED_FIFO else (0, 0)
+    assert policies == {
+        "robot": (fifo, high),
+        "board": (fifo, high),
+        "physics": (fifo, low),
+        "camera": (other, 0),  # rendering would take the physics' core
+        "caller": (other, 0),  # back to the usual policy once the threads are started
+    }
 
 
 def test_the_robots_send_faults_apply_until_a_run_is_answered(driver):

@@ -15,10 +15,11 @@ loop). Here the physics has a process of its own. The cell's process talks to it
   to cell).
 
 Nothing here holds the GIL of the cell's process longer than a pipe write or an array copy.
-The child runs at the usual priority. At niceness -10 (or SCHED_RR) it took the CPU from the
-controller under test, whose F/T samples then went stale (``ft_max_age_s``); with the controller
-at SCHED_FIFO (``dlod run --realtime``) it took it from the cell's robot thread instead, which
-fell behind 63 times in a groove run.
+The child runs at the usual priority, or with ``fifo_priority`` at SCHED_FIFO below the cell's
+robot and board (:mod:`fakes.priority`). At niceness -10 it took the CPU from the controller
+under test, whose F/T samples then went stale (``ft_max_age_s``); with the controller at
+SCHED_FIFO (``dlod run --realtime``) it took it from the cell's robot thread instead, which fell
+behind 63 times in a groove run.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ import numpy as np
 from fakes.plant.drives import Drives
 from fakes.plant.plant import Plant
 from fakes.plant.truth import GroundTruth
+from fakes.priority import enter_fifo
 from fakes.scenarios.scenario import Scenario, start
 from fakes.scene import Points, SceneSnapshot
 
@@ -112,7 +114,9 @@ class PlantProcess:
     changes of contacts as they come.
     """
 
-    def __init__(self, scenario: Scenario, cycle_s: float) -> None:
+    def __init__(
+        self, scenario: Scenario, cycle_s: float, fifo_priority: int | None = None
+    ) -> None:
         self._context = multiprocessing.get_context("spawn")
         self._shared: SynchronizedArray[float] = self._context.Array("d", _SHARED_LENGTH)
         cycles_in, self._cycles = self._context.Pipe(duplex=False)
@@ -121,7 +125,7 @@ class PlantProcess:
         self._child_ends = (cycles_in, scenes_child, events_out)  # closed here once it runs
         self._process: SpawnProcess = self._context.Process(
             target=_child_main,
-            args=(scenario, cycle_s, self._shared, *self._child_ends),
+            args=(scenario, cycle_s, fifo_priority, self._shared, *self._child_ends),
             name=f"fake cell physics: {scenario.name}",
             daemon=True,
         )
@@ -231,15 +235,19 @@ class PlantProcess:
 def _child_main(
     scenario: Scenario,
     cycle_s: float,
+    fifo_priority: int | None,
     shared: SynchronizedArray[float],
     cycles: Connection,
     scenes: Connection,
     events: Connection,
 ) -> None:
-    """The child: rest the plant, say ready, then step until told to stop."""
+    """The child: rest the plant, say ready, then step (at SCHED_FIFO ``fifo_priority``, if
+    given and granted: the cell warns when it is not) until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C in a terminal is the cell's to handle
     try:
         plant = start(scenario)
+        if fifo_priority is not None:
+            enter_fifo(fifo_priority)
         begun = PlantStart.of(plant)
         stepper = _Stepper(Drives(plant, cycle_s), shared, events, begun.truth)
         stepper.publish()
