@@ -22,7 +22,14 @@ from pathlib import Path
 
 from dlod.record.reader import read_recording
 from dlod.record.schema import STATE
-from tests.hil.test_run_on_the_fake_cell import ROOT, cell_file, dlod_run, fake_cell, ports
+from tests.hil.test_run_on_the_fake_cell import (
+    ROOT,
+    cell_file,
+    cell_log,
+    dlod_run,
+    fake_cell,
+    ports,
+)
 from tests.test_groove_task import BOTH, E1, ON_F1, ON_F2
 
 TASK = ROOT / "examples" / "tasks" / "hose_into_groove.json"
@@ -48,7 +55,7 @@ def test_the_groove_task_succeeds_over_the_real_protocols_and_the_truth_confirms
     for _ in fake_cell("groove-insertion-tilt", rsi, can, truth):
         done = dlod_run(TASK, cell_file(tmp_path, rsi, can), record, timeout_s=TASK_TIMEOUT_S)
         time.sleep(0.5)  # the cell writes its last truth line
-    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.returncode == 0, done.stdout + done.stderr + cell_log(truth).read_text()
     assert "task succeeded" in done.stdout
     report = done.stdout[done.stdout.rindex("report:") :]
     assert len(re.findall(r"^ok +\d ", report, flags=re.MULTILINE)) == 7, report

@@ -53,6 +53,12 @@ def cell_file(tmp_path: Path, rsi_port: int, can_port: int) -> Path:
     return path
 
 
+def cell_log(truth: Path) -> Path:
+    """Where :func:`fake_cell` writes the cell's log (its warnings: a refused priority, the
+    physics behind the wall clock, the robot falling behind), beside ``truth``."""
+    return truth.with_name("cell.log")
+
+
 def fake_cell(
     scenario: str,
     rsi_port: int,
@@ -68,9 +74,8 @@ def fake_cell(
     ]  # fmt: skip
     if faults:
         command += ["--faults", faults]
-    cell = subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT
-    )
+    with cell_log(truth).open("w") as log:  # the child holds its own copy of the descriptor
+        cell = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=log, text=True, cwd=ROOT)
     try:
         assert cell.stdout is not None
         line = cell.stdout.readline()  # "rsi: robot sends to ...": the cell is up
@@ -115,7 +120,7 @@ def test_the_example_task_succeeds_on_the_fake_cell_and_the_truth_confirms_it(tm
     for _ in fake_cell("arch-onto-ceiling", rsi, can, truth):
         done = dlod_run(EXAMPLE_TASK, cell_file(tmp_path, rsi, can), record)
         time.sleep(0.5)  # the cell writes its last truth line
-    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.returncode == 0, done.stdout + done.stderr + cell_log(truth).read_text()
     assert "task succeeded" in done.stdout
     assert re.search(r"ok +1 establish_contact .*N -> E/F: E/F", done.stdout)
     assert truth_states(truth)[-1] == "E/F"  # the simulated hose does touch the face
