@@ -14,8 +14,8 @@ base Y axis) tilts the tool the same way, within +-``TILT_CORRECTION_DEG``.
 
 - ``--realtime`` (default): the physics runs in its own process paced to the wall clock
   (:mod:`fakes.plant.process`), the robot on absolute 12 ms deadlines; F/T sensor and camera on
-  the monotonic clock. ``--priority PRIO`` runs the robot and the F/T board at SCHED_FIFO PRIO
-  and the physics just below, to keep pace on a busy machine (:mod:`fakes.priority`).
+  the monotonic clock. ``--priority PRIO`` runs the robot, the F/T board and the follower of
+  the physics at SCHED_FIFO PRIO and the physics just below, to keep pace on a busy machine (:mod:`fakes.priority`).
 - ``--fast``: simulated time. The robot runs in lockstep (a cycle ends when its answer has come)
   and each cycle advances the physics to the cycle's time; F/T sensor and camera run on
   simulated time.
@@ -86,6 +86,7 @@ FOLLOW_POLL_S = 0.05  # realtime: how often the physics' pace is looked at
 BEHIND_WARNING_S = 0.02  # realtime: physics this far behind the wall clock is logged
 WARN_EVERY_S = 5.0  # at most one such warning in this long
 GIL_SWITCH_INTERVAL_S = 0.0005
+FOLLOWER = "fake cell: truth, faults"  # realtime: the thread that follows the physics' events
 """How long one of the cell's threads may hold the GIL while another waits for it (Python's
 default is 5 ms): the robot's and the sensor's threads wake for a datagram or a poll and must
 answer within a fraction of the robot's cycle, while the camera's renders for milliseconds."""
@@ -229,16 +230,15 @@ class Cell:
 
     def start(self) -> Cell:
         """Start serving every device and running the physics."""
-        with threads_at_fifo(self.config.fifo_priority):
-            self._link = self._open_link()
-        if self.config.camera_port is not None:
+        if self.config.camera_port is not None:  # rendering at the usual priority
             camera_clock = None if self.config.realtime else _ScenarioClock(self)
             renderer = Renderer(cell_camera())
             self._camera = FakeCamera(self._scene, renderer, clock=camera_clock).start()
             self._server = MjpegServer(self._camera, port=self.config.camera_port).start()
-        if self._process is not None:
-            self._spawn(partial(self._follow_physics, self._process), "fake cell: truth, faults")
         with threads_at_fifo(self.config.fifo_priority):  # every run's robot thread inherits it
+            self._link = self._open_link()
+            if self._process is not None:  # the physics waits for it once its events pipe fills
+                self._spawn(partial(self._follow_physics, self._process), FOLLOWER)
             self._spawn(self._run_robot, "fake cell: RSI runs")
         return self
 
@@ -573,8 +573,8 @@ def _parser() -> argparse.ArgumentParser:
         "--priority",
         type=int,
         metavar="PRIO",
-        help="SCHED_FIFO for the robot and the F/T board, PRIO - 5 for the physics; below the "
-        "controller's (dlod run --realtime: 50), see fakes/priority.py",
+        help="SCHED_FIFO for the robot, the F/T board and the physics' follower, PRIO - 5 for the "
+        "physics; below the controller's (dlod run --realtime: 50), see fakes/priority.py",
     )
     parser.add_argument("--faults", default="", help="fault spec, see fakes/faults.py")
     parser.add_argument("--truth", type=Path, help="also write the ground truth here (JSON lines)")

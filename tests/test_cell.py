@@ -22,7 +22,7 @@ pytest.importorskip("mujoco")
 import can
 import cv2
 
-from fakes.cell import CanLink, Cell, CellConfig
+from fakes.cell import FOLLOWER, CanLink, Cell, CellConfig
 from fakes.faults import FaultSchedule, FtFault, FtFaultKind, parse_cell_faults
 from fakes.ft_sensor.device import Opcode
 from fakes.priority import PHYSICS_BELOW, enter_fifo
@@ -219,7 +219,7 @@ def _policies(threads: dict[str, int]) -> dict[str, tuple[int, int]]:
     }
 
 
-def test_a_cell_with_a_priority_runs_robot_and_board_at_fifo_and_the_physics_below(driver):
+def test_a_cell_with_a_priority_runs_its_devices_at_fifo_and_the_physics_below(driver):
     scenario = scenarios()["end-onto-face"]
     config = CellConfig(
         scenario, driver.address, CanLink.parse("socketcand:127.0.0.1:0"), 0, fifo_priority=20
@@ -233,6 +233,7 @@ def test_a_cell_with_a_priority_runs_robot_and_board_at_fifo_and_the_physics_bel
             {
                 "robot": named["fake-robot"],
                 "board": named[board],
+                "follower": named[FOLLOWER],
                 "physics": cell.physics_pid,
                 "camera": named["fake camera: render"],
                 "caller": threading.get_native_id(),
@@ -243,6 +244,7 @@ def test_a_cell_with_a_priority_runs_robot_and_board_at_fifo_and_the_physics_bel
     assert policies == {
         "robot": (fifo, high),
         "board": (fifo, high),
+        "follower": (fifo, high),  # the physics waits for it once its events pipe fills
         "physics": (fifo, low),
         "camera": (other, 0),  # rendering would take the physics' core
         "caller": (other, 0),  # back to the usual policy once the threads are started
