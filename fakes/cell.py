@@ -15,7 +15,8 @@ base Y axis) tilts the tool the same way, within +-``TILT_CORRECTION_DEG``.
 - ``--realtime`` (default): the physics runs in its own process paced to the wall clock
   (:mod:`fakes.plant.process`), the robot on absolute 12 ms deadlines; F/T sensor and camera on
   the monotonic clock. ``--priority PRIO`` runs the robot, the F/T board and the follower of
-  the physics at SCHED_FIFO PRIO and the physics just below, to keep pace on a busy machine (:mod:`fakes.priority`).
+  the physics at SCHED_FIFO PRIO and the physics just below, to keep pace on a busy machine
+  (:mod:`fakes.priority`).
 - ``--fast``: simulated time. The robot runs in lockstep (a cycle ends when its answer has come)
   and each cycle advances the physics to the cycle's time; F/T sensor and camera run on
   simulated time.
