@@ -14,9 +14,8 @@ base Y axis) tilts the tool the same way, within +-``TILT_CORRECTION_DEG``.
 
 - ``--realtime`` (default): the physics runs in its own process paced to the wall clock
   (:mod:`fakes.plant.process`), the robot on absolute 12 ms deadlines; F/T sensor and camera on
-  the monotonic clock. ``--priority PRIO`` runs the robot, the F/T board and the follower of
-  the physics at SCHED_FIFO PRIO and the physics just below, to keep pace on a busy machine
-  (:mod:`fakes.priority`).
+  the monotonic clock. ``--priority PRIO`` runs the cell's threads at SCHED_FIFO PRIO and the
+  physics just below, to keep pace on a busy machine (:mod:`fakes.priority`).
 - ``--fast``: simulated time. The robot runs in lockstep (a cycle ends when its answer has come)
   and each cycle advances the physics to the cycle's time; F/T sensor and camera run on
   simulated time.
@@ -60,7 +59,7 @@ from fakes.plant.drives import Drives
 from fakes.plant.plant import Plant
 from fakes.plant.process import PlantProcess, PlantStart, TruthChange
 from fakes.plant.truth import GroundTruth
-from fakes.priority import PHYSICS_BELOW, threads_at_fifo
+from fakes.priority import PHYSICS_BELOW, enter_fifo, threads_at_fifo
 from fakes.robot import FakeRobot, RobotConfig, SimulatedClock, TimeMode
 from fakes.robot.config import Pose6
 from fakes.scenarios.catalog import scenarios
@@ -135,7 +134,7 @@ class CellConfig:
     can: CanLink = field(default_factory=lambda: CanLink("socketcand", "127.0.0.1", 29536))
     camera_port: int | None = 8081  # None: no camera; 0: any free port
     realtime: bool = True
-    fifo_priority: int | None = None  # realtime: SCHED_FIFO for the devices (fakes.priority)
+    fifo_priority: int | None = None  # realtime: SCHED_FIFO for its threads (fakes.priority)
     faults: CellFaults = field(default_factory=CellFaults)
     ft: FtSensorConfig = PAPER_RESOLUTION
     robot: RobotConfig = field(default_factory=RobotConfig)  # address and start pose are set
@@ -231,14 +230,14 @@ class Cell:
 
     def start(self) -> Cell:
         """Start serving every device and running the physics."""
-        if self.config.camera_port is not None:  # rendering at the usual priority
-            camera_clock = None if self.config.realtime else _ScenarioClock(self)
-            renderer = Renderer(cell_camera())
-            self._camera = FakeCamera(self._scene, renderer, clock=camera_clock).start()
-            self._server = MjpegServer(self._camera, port=self.config.camera_port).start()
-        with threads_at_fifo(self.config.fifo_priority):  # every run's robot thread inherits it
+        with threads_at_fifo(self.config.fifo_priority):  # each thread they start inherits it
             self._link = self._open_link()
-            if self._process is not None:  # the physics waits for it once its events pipe fills
+            if self.config.camera_port is not None:
+                camera_clock = None if self.config.realtime else _ScenarioClock(self)
+                renderer = Renderer(cell_camera())
+                self._camera = FakeCamera(self._scene, renderer, clock=camera_clock).start()
+                self._server = MjpegServer(self._camera, port=self.config.camera_port).start()
+            if self._process is not None:
                 self._spawn(partial(self._follow_physics, self._process), FOLLOWER)
             self._spawn(self._run_robot, "fake cell: RSI runs")
         return self
@@ -543,6 +542,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    if args.priority is not None:  # this thread takes the GIL the devices' threads need
+        enter_fifo(args.priority)  # refused, the cell warns
     truth_out = args.truth.open("w") if args.truth else contextlib.nullcontext(None)
     with truth_out as truth_file, Cell(config, truth_file) as cell:
         if args.reference is not None:
@@ -574,8 +575,8 @@ def _parser() -> argparse.ArgumentParser:
         "--priority",
         type=int,
         metavar="PRIO",
-        help="SCHED_FIFO for the robot, the F/T board and the physics' follower, PRIO - 5 for the "
-        "physics; below the controller's (dlod run --realtime: 50), see fakes/priority.py",
+        help="SCHED_FIFO for every thread of the cell, PRIO - 5 for its physics; below the "
+        "controller's (dlod run --realtime: 50), see fakes/priority.py",
     )
     parser.add_argument("--faults", default="", help="fault spec, see fakes/faults.py")
     parser.add_argument("--truth", type=Path, help="also write the ground truth here (JSON lines)")

@@ -4,11 +4,17 @@ A real cell's robot controller and F/T board have processors of their own; the f
 share the machine with the controller under test. On a 2-core machine the fakes and dlod need
 about 1.5 cores, and at the usual priority the physics fell up to 0.5 s behind the wall clock
 in a groove run (``README.md``, hardware in the loop). With ``python -m fakes.cell --priority
-PRIO`` the robot's and the F/T board's threads run at SCHED_FIFO ``PRIO`` and the physics at
-``PRIO - PHYSICS_BELOW``: the robot's and the board's short answers with deadlines come first,
-the physics, which catches up by stepping back to back, next. Pick ``PRIO`` below the
-controller's (``dlod run --realtime`` takes 50), which is the part under test. The camera's
-rendering stays at the usual priority: at 25 frames a second it would take the physics' core.
+PRIO`` every thread of the cell runs at SCHED_FIFO ``PRIO`` and the physics at ``PRIO -
+PHYSICS_BELOW``: the robot's and the F/T board's short answers with deadlines come first, the
+physics, which catches up by stepping back to back, next. Pick ``PRIO`` below the controller's
+(``dlod run --realtime`` takes 50), which is the part under test.
+
+Every thread, not only the devices': they share the cell's GIL. A thread at the usual priority
+that holds it while real-time threads take both cores stalls the others: in a run with the
+main thread at the usual priority the fake robot fell 93 ms behind (7 ticks). And the follower (the
+thread that records the physics' changes of contacts and applies the faults) is in the chain:
+when it falls behind, the physics' events pipe fills and the physics waits for it. At the usual
+priority it once logged the truth 20 s late, and the physics fell 1.2 s behind.
 """
 
 from __future__ import annotations

@@ -246,7 +246,7 @@ def test_a_cell_with_a_priority_runs_its_devices_at_fifo_and_the_physics_below(d
         "board": (fifo, high),
         "follower": (fifo, high),  # the physics waits for it once its events pipe fills
         "physics": (fifo, low),
-        "camera": (other, 0),  # rendering would take the physics' core
+        "camera": (fifo, high),  # it takes the GIL the others need
         "caller": (other, 0),  # back to the usual policy once the threads are started
     }
 
