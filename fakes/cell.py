@@ -1,7 +1,8 @@
 """The whole simulated cell: the plant with the fake robot, F/T sensor and camera around it.
 
 ``python -m fakes.cell --scenario NAME [--rsi HOST:PORT] [--can LINK] [--camera-port PORT]
-[--realtime | --fast] [--priority PRIO] [--faults SPEC] [--truth FILE] [--seconds S] [--yaw]``
+[--realtime | --fast] [--priority PRIO] [--physics-priority PRIO] [--faults SPEC] [--truth FILE]
+[--seconds S] [--yaw]``
 
 The scenario gives the cell (material, obstacles, the DLO at rest); its scripted moves are not
 played: the flange follows the fake robot, and the robot follows the RSI corrections of whoever
@@ -14,8 +15,8 @@ base Y axis) tilts the tool the same way, within +-``TILT_CORRECTION_DEG``.
 
 - ``--realtime`` (default): the physics runs in its own process paced to the wall clock
   (:mod:`fakes.plant.process`), the robot on absolute 12 ms deadlines; F/T sensor and camera on
-  the monotonic clock. ``--priority PRIO`` runs the cell's threads at SCHED_FIFO PRIO and the
-  physics just below, to keep pace on a busy machine (:mod:`fakes.priority`).
+  the monotonic clock. ``--priority PRIO`` runs the cell's threads at SCHED_FIFO PRIO,
+  ``--physics-priority PRIO`` its physics, to keep pace on a busy machine (:mod:`fakes.priority`).
 - ``--fast``: simulated time. The robot runs in lockstep (a cycle ends when its answer has come)
   and each cycle advances the physics to the cycle's time; F/T sensor and camera run on
   simulated time.
@@ -59,7 +60,7 @@ from fakes.plant.drives import Drives
 from fakes.plant.plant import Plant
 from fakes.plant.process import PlantProcess, PlantStart, TruthChange
 from fakes.plant.truth import GroundTruth
-from fakes.priority import PHYSICS_BELOW, enter_fifo, threads_at_fifo
+from fakes.priority import enter_fifo, threads_at_fifo
 from fakes.robot import FakeRobot, RobotConfig, SimulatedClock, TimeMode
 from fakes.robot.config import Pose6
 from fakes.scenarios.catalog import scenarios
@@ -135,12 +136,13 @@ class CellConfig:
     camera_port: int | None = 8081  # None: no camera; 0: any free port
     realtime: bool = True
     fifo_priority: int | None = None  # realtime: SCHED_FIFO for its threads (fakes.priority)
+    physics_priority: int | None = None  # realtime: SCHED_FIFO for its physics process
     faults: CellFaults = field(default_factory=CellFaults)
     ft: FtSensorConfig = PAPER_RESOLUTION
     robot: RobotConfig = field(default_factory=RobotConfig)  # address and start pose are set
 
     def __post_init__(self) -> None:
-        if self.fifo_priority is not None and not self.realtime:
+        if (self.fifo_priority, self.physics_priority) != (None, None) and not self.realtime:
             raise ValueError("a real-time priority is for a cell paced to the wall clock")
 
 
@@ -164,9 +166,9 @@ class Cell:
         self._lockstep: _LockstepPlant | None = None
         self._physics: PlantProcess | _LockstepPlant  # the one of them, for what both do
         if config.realtime:
-            priority = config.fifo_priority
-            physics_priority = None if priority is None else priority - PHYSICS_BELOW
-            self._physics = self._process = PlantProcess(config.scenario, cycle_s, physics_priority)
+            self._physics = self._process = PlantProcess(
+                config.scenario, cycle_s, config.physics_priority
+            )
         else:
             self._physics = self._lockstep = _LockstepPlant(config.scenario, cycle_s)
         begun = self._physics.start()
@@ -531,6 +533,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             camera_port=None if args.camera_port < 0 else args.camera_port,
             realtime=not args.fast,
             fifo_priority=args.priority,
+            physics_priority=args.physics_priority,
             faults=parse_cell_faults(args.faults),
         )
     except ValueError as error:
@@ -575,8 +578,14 @@ def _parser() -> argparse.ArgumentParser:
         "--priority",
         type=int,
         metavar="PRIO",
-        help="SCHED_FIFO for every thread of the cell, PRIO - 5 for its physics; below the "
-        "controller's (dlod run --realtime: 50), see fakes/priority.py",
+        help="SCHED_FIFO for every thread of the cell; below the controller's (dlod run "
+        "--realtime: 50), see fakes/priority.py",
+    )
+    parser.add_argument(
+        "--physics-priority",
+        type=int,
+        metavar="PRIO",
+        help="SCHED_FIFO for the physics process; above everything else, see fakes/priority.py",
     )
     parser.add_argument("--faults", default="", help="fault spec, see fakes/faults.py")
     parser.add_argument("--truth", type=Path, help="also write the ground truth here (JSON lines)")

@@ -1,20 +1,24 @@
-"""Real-time priority for the fake cell's devices, so that they keep pace on a busy machine.
+"""Real-time priority for the fake cell, so that it keeps pace on a busy machine.
 
-A real cell's robot controller and F/T board have processors of their own; the fake cell's
-share the machine with the controller under test. On a 2-core machine the fakes and dlod need
-about 1.5 cores, and at the usual priority the physics fell up to 0.5 s behind the wall clock
-in a groove run (``README.md``, hardware in the loop). With ``python -m fakes.cell --priority
-PRIO`` every thread of the cell runs at SCHED_FIFO ``PRIO`` and the physics at ``PRIO -
-PHYSICS_BELOW``: the robot's and the F/T board's short answers with deadlines come first, the
-physics, which catches up by stepping back to back, next. Pick ``PRIO`` below the controller's
-(``dlod run --realtime`` takes 50), which is the part under test.
+A real cell's robot controller and F/T board have processors of their own, and its physics is
+the world, which never waits; the fake cell's share the machine with the controller under
+test. On a 2-core machine the fakes and dlod used 1.35 to 1.5 cores in the groove task's last
+step (the physics alone 0.84), and the physics fell up to 1.3 s behind the wall clock: the
+sensor then sees a world that slows down and catches up (``README.md``, hardware in the loop).
 
-Every thread, not only the devices': they share the cell's GIL. A thread at the usual priority
-that holds it while real-time threads take both cores stalls the others: in a run with the
-main thread at the usual priority the fake robot fell 93 ms behind (7 ticks). And the follower (the
-thread that records the physics' changes of contacts and applies the faults) is in the chain:
-when it falls behind, the physics' events pipe fills and the physics waits for it. At the usual
-priority it once logged the truth 20 s late, and the physics fell 1.2 s behind.
+``python -m fakes.cell --priority PRIO --physics-priority PHYS`` runs every thread of the cell at
+SCHED_FIFO ``PRIO`` and its physics process at ``PHYS``. The order the tests use:
+
+- the physics above everything (60): a physics that waits corrupts what the sensor sees, and
+  below the cell's threads and the controller it fell up to 1.3 s behind, above them at most
+  0.07 s in 4 runs;
+- the controller, the part under test (``dlod run --realtime``: 50);
+- the cell's threads below it (45). Every thread, not only the devices': they share the cell's
+  GIL, and a thread at the usual priority that holds it can be kept off the cores by real-time
+  threads while the others wait for it. The follower (the thread that records the physics'
+  changes of contacts and applies the faults) is in the physics' chain: when it falls behind,
+  the physics' events pipe fills and the physics waits for it; at the usual priority it once
+  logged the truth 20 s late.
 """
 
 from __future__ import annotations
@@ -25,8 +29,6 @@ import os
 from collections.abc import Iterator
 
 logger = logging.getLogger(__name__)
-PHYSICS_BELOW = 5
-"""How far below the robot's and the board's priority the physics runs."""
 
 
 def enter_fifo(priority: int) -> str | None:

@@ -16,6 +16,7 @@ LEAK_GRACE_S = 1.0  # threads and sockets a test closed get this long to be gone
 
 OPT_IN = {
     "hardware": "needs real hardware: run with --hardware",
+    "long_hil": "minutes in real time, needs a machine the fake cell keeps pace on: --long-hil",
 }
 """The markers whose tests run only when asked for, and why they are skipped otherwise."""
 
@@ -25,6 +26,11 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         "--hardware",
         action="store_true",
         help="also run the tests marked hardware (they need the cell's real devices)",
+    )
+    parser.addoption(
+        "--long-hil",
+        action="store_true",
+        help="also run the tests marked long_hil (the groove task on the fake cell, 2.5 min)",
     )
 
 

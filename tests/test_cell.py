@@ -25,7 +25,7 @@ import cv2
 from fakes.cell import FOLLOWER, CanLink, Cell, CellConfig
 from fakes.faults import FaultSchedule, FtFault, FtFaultKind, parse_cell_faults
 from fakes.ft_sensor.device import Opcode
-from fakes.priority import PHYSICS_BELOW, enter_fifo
+from fakes.priority import enter_fifo
 from fakes.robot import SendFaultKind
 from fakes.scenarios.catalog import scenarios
 
@@ -219,11 +219,10 @@ def _policies(threads: dict[str, int]) -> dict[str, tuple[int, int]]:
     }
 
 
-def test_a_cell_with_a_priority_runs_its_devices_at_fifo_and_the_physics_below(driver):
+def test_a_cell_with_priorities_runs_its_threads_and_its_physics_at_fifo(driver):
     scenario = scenarios()["end-onto-face"]
-    config = CellConfig(
-        scenario, driver.address, CanLink.parse("socketcand:127.0.0.1:0"), 0, fifo_priority=20
-    )
+    link = CanLink.parse("socketcand:127.0.0.1:0")
+    config = CellConfig(scenario, driver.address, link, 0, fifo_priority=20, physics_priority=30)
     with Cell(config) as cell:
         driver.exchange(5)  # a run is on: its robot thread is alive
         named = {t.name: t.native_id for t in threading.enumerate() if t.native_id is not None}
@@ -240,13 +239,13 @@ def test_a_cell_with_a_priority_runs_its_devices_at_fifo_and_the_physics_below(d
             }
         )
     fifo, other = (os.SCHED_FIFO, os.SCHED_OTHER) if _fifo_granted() else (os.SCHED_OTHER,) * 2
-    high, low = (20, 20 - PHYSICS_BELOW) if fifo == os.SCHED_FIFO else (0, 0)
+    high, low = (30, 20) if fifo == os.SCHED_FIFO else (0, 0)
     assert policies == {
-        "robot": (fifo, high),
-        "board": (fifo, high),
-        "follower": (fifo, high),  # the physics waits for it once its events pipe fills
-        "physics": (fifo, low),
-        "camera": (fifo, high),  # it takes the GIL the others need
+        "robot": (fifo, low),
+        "board": (fifo, low),
+        "follower": (fifo, low),  # the physics waits for it once its events pipe fills
+        "physics": (fifo, high),
+        "camera": (fifo, low),  # it takes the GIL the others need
         "caller": (other, 0),  # back to the usual policy once the threads are started
     }
 

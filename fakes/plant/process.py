@@ -15,11 +15,11 @@ loop). Here the physics has a process of its own. The cell's process talks to it
   to cell).
 
 Nothing here holds the GIL of the cell's process longer than a pipe write or an array copy.
-The child runs at the usual priority, or with ``fifo_priority`` at SCHED_FIFO below the cell's
-robot and board (:mod:`fakes.priority`). At niceness -10 it took the CPU from the controller
-under test, whose F/T samples then went stale (``ft_max_age_s``); with the controller at
-SCHED_FIFO (``dlod run --realtime``) it took it from the cell's robot thread instead, which fell
-behind 63 times in a groove run.
+The child runs at the usual priority, or with ``fifo_priority`` at SCHED_FIFO
+(:mod:`fakes.priority`). At niceness -10 it took the CPU from the controller under test, whose
+F/T samples then went stale (``ft_max_age_s``); with the controller at SCHED_FIFO (``dlod run
+--realtime``) it took it from the cell's robot thread instead, which fell behind 63 times in a
+groove run.
 """
 
 from __future__ import annotations

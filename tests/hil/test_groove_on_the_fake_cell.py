@@ -4,12 +4,13 @@ groove-insertion-tilt`` in real time, over RSI on UDP and NETCANOEM behind a soc
 (2.5 minutes). The fake cell's ground truth (``--truth``, stamped on the monotonic clock the
 recording uses) confirms the state after every step.
 
-Its last step finds the end lying down on F2 by a 2.5 % bend in |M|'s slope. Where the fake
-cell's physics falls behind the wall clock (the cell warns ``physics ... behind the wall
-clock``) the sensor sees a world that slows down and catches up, a bend of that size: the cell
-runs with ``--priority`` (``fakes/priority.py``), which kept the physics within 30 ms of the
-wall clock on a 2-core machine, where it fell up to 0.5 s behind without (README, hardware in
-the loop).
+Marked ``long_hil`` and run with ``--long-hil``, not in CI. Its last step finds the end lying
+down on F2 by a 2.5 % bend in |M|'s slope. Where the fake cell's physics falls behind the wall
+clock (the cell warns ``physics ... behind the wall clock``) the sensor sees a world that slows
+down and catches up, a bend of that size; with the physics above everything else
+(``fakes/priority.py``) it keeps pace on a 2-core machine. What is left: over the real
+protocols a bend about a second before F2 (``L(0,1,1,-1)``, dm_ratio -0.03 to -0.04, against a
+Δm_ratio_min of 0.02) stopped the step in some runs (README, hardware in the loop).
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import json
 import re
 import time
 from pathlib import Path
+
+import pytest
 
 from dlod.record.reader import read_recording
 from dlod.record.schema import STATE
@@ -47,6 +50,7 @@ def truth_at(lines: list[dict[str, object]], monotonic_s: float) -> str:
     return " & ".join(sorted(contacts)) or "N"
 
 
+@pytest.mark.long_hil
 def test_the_groove_task_succeeds_over_the_real_protocols_and_the_truth_confirms_each_step(
     tmp_path: Path, ports: tuple[int, int]
 ) -> None:

@@ -2,12 +2,12 @@
 over the real protocols (RSI over UDP, NETCANOEM behind a socketcand hub), both in their own
 processes. The fake cell's ground truth (``--truth``) confirms what the run recognised.
 
-dlod runs with ``--realtime``, as on a cell PC, and the fake cell with ``--priority`` just below
-it, as if its devices had processors of their own: the fakes and dlod take 1.5 of this 2-core
-machine's cores (the physics alone 0.6). At the usual priority dlod's loop waited up to 90 ms
-for a core (``ft_max_age_s`` tripped in 3 of 14 blind moves) and the physics fell up to 0.5 s
-behind the wall clock (README, "Running a task"). Where SCHED_FIFO is refused, dlod and the
-cell warn and the tests run at the usual priority."""
+dlod runs with ``--realtime``, as on a cell PC; the fake cell's physics above it and the cell's
+threads below it (``fakes/priority.py``): the fakes and dlod take 1.5 of this 2-core machine's
+cores (the physics alone 0.6 to 0.85). At the usual priority dlod's loop waited up to 90 ms for
+a core (``ft_max_age_s`` tripped in 3 of 14 blind moves) and the physics fell up to 0.5 s behind
+the wall clock (README, "Running a task"). Where SCHED_FIFO is refused, dlod and the cell warn
+and the tests run at the usual priority."""
 
 from __future__ import annotations
 
@@ -34,7 +34,8 @@ ROOT = Path(__file__).parents[2]
 EXAMPLE_TASK = ROOT / "examples" / "tasks" / "establish_contact.json"
 CELL_FILE = ROOT / "examples" / "cell-fake.toml"
 RUN_TIMEOUT_S = 120.0
-CELL_PRIORITY = 45  # SCHED_FIFO of the fake robot and board; below dlod --realtime's 50
+CELL_PRIORITY = 45  # SCHED_FIFO of the fake cell's threads; below dlod --realtime's 50
+PHYSICS_PRIORITY = 60  # of its physics, above everything
 
 
 def free_port(kind: int = socket.SOCK_STREAM) -> int:
@@ -71,6 +72,7 @@ def fake_cell(
         sys.executable, "-m", "fakes.cell", "--scenario", scenario,
         "--rsi", f"127.0.0.1:{rsi_port}", "--can", f"socketcand:127.0.0.1:{can_port}",
         *camera_args, "--truth", str(truth), "--priority", str(CELL_PRIORITY),
+        "--physics-priority", str(PHYSICS_PRIORITY),
     ]  # fmt: skip
     if faults:
         command += ["--faults", faults]
