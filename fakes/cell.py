@@ -87,10 +87,10 @@ FOLLOW_POLL_S = 0.05  # realtime: how often the physics' pace is looked at
 BEHIND_WARNING_S = 0.02  # realtime: physics this far behind the wall clock is logged
 WARN_EVERY_S = 5.0  # at most one such warning in this long
 GIL_SWITCH_INTERVAL_S = 0.0005
-FOLLOWER = "fake cell: truth, faults"  # realtime: the thread that follows the physics' events
 """How long one of the cell's threads may hold the GIL while another waits for it (Python's
 default is 5 ms): the robot's and the sensor's threads wake for a datagram or a poll and must
 answer within a fraction of the robot's cycle, while the camera's renders for milliseconds."""
+FOLLOWER = "fake cell: truth, faults"  # realtime: the thread that follows the physics' events
 
 
 @dataclass(frozen=True)

@@ -219,7 +219,8 @@ def _policies(threads: dict[str, int]) -> dict[str, tuple[int, int]]:
     }
 
 
-def test_a_cell_with_priorities_runs_its_threads_and_its_physics_at_fifo(driver):
+def test_a_cell_with_priorities_runs_its_threads_and_its_physics_at_fifo(driver, caplog):
+    """Where SCHED_FIFO is refused (no root, no LimitRTPRIO), both refusals are logged."""
     scenario = scenarios()["end-onto-face"]
     link = CanLink.parse("socketcand:127.0.0.1:0")
     config = CellConfig(scenario, driver.address, link, 0, fifo_priority=20, physics_priority=30)
@@ -238,8 +239,11 @@ def test_a_cell_with_priorities_runs_its_threads_and_its_physics_at_fifo(driver)
                 "caller": threading.get_native_id(),
             }
         )
-    fifo, other = (os.SCHED_FIFO, os.SCHED_OTHER) if _fifo_granted() else (os.SCHED_OTHER,) * 2
-    high, low = (30, 20) if fifo == os.SCHED_FIFO else (0, 0)
+    granted = _fifo_granted()
+    fifo, other = (os.SCHED_FIFO, os.SCHED_OTHER) if granted else (os.SCHED_OTHER,) * 2
+    high, low = (30, 20) if granted else (0, 0)
+    refusals = [r.getMessage() for r in caplog.records if "refused" in r.getMessage()]
+    assert len(refusals) == (0 if granted else 2), refusals  # the cell's threads, its physics
     assert policies == {
         "robot": (fifo, low),
         "board": (fifo, low),

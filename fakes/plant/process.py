@@ -25,6 +25,7 @@ groove run.
 from __future__ import annotations
 
 import contextlib
+import logging
 import multiprocessing
 import os
 import signal
@@ -47,6 +48,7 @@ from fakes.priority import enter_fifo
 from fakes.scenarios.scenario import Scenario, start
 from fakes.scene import Points, SceneSnapshot
 
+logger = logging.getLogger(__name__)
 START_TIMEOUT_S = 60.0  # spawning, importing MuJoCo, building the model and letting it rest
 STOP_TIMEOUT_S = 5.0
 DRIVE_DELAY_S = 0.004
@@ -129,6 +131,7 @@ class PlantProcess:
             name=f"fake cell physics: {scenario.name}",
             daemon=True,
         )
+        self._fifo_priority = fifo_priority
         self._cycle_lock = threading.Lock()  # the robot's thread and close()
         self._scene_lock = threading.Lock()  # the camera's thread and write_reference()
 
@@ -148,6 +151,12 @@ class PlantProcess:
             self.close()
             raise PhysicsError(f"the physics process failed to start: {payload}")
         started: PlantStart = payload
+        pid = self._process.pid
+        if self._fifo_priority is not None and pid and os.sched_getscheduler(pid) != os.SCHED_FIFO:
+            logger.warning(
+                "fake cell physics: SCHED_FIFO %d refused; it runs at the usual priority",
+                self._fifo_priority,
+            )
         return started
 
     @property
@@ -242,7 +251,7 @@ def _child_main(
     events: Connection,
 ) -> None:
     """The child: rest the plant, say ready, then step (at SCHED_FIFO ``fifo_priority``, if
-    given and granted: the cell warns when it is not) until told to stop."""
+    given and granted: :meth:`PlantProcess.start` warns when it is not) until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C in a terminal is the cell's to handle
     try:
         plant = start(scenario)
