@@ -100,6 +100,7 @@ class SimCell:
         self._last = dict.fromkeys(self._periods, -math.inf)
         self._stream: FeatureStream | None = None
         self._newest_tared: Sequence[float] | None = None
+        self._newest_raw: Sequence[float] | None = None
         self._ipoc = 0
         self.silent: set[str] = set()  # devices that deliver nothing any more (a fault)
         self.truth: list[TruthChange] = [TruthChange(0.0, self.plant.ground_truth())]
@@ -141,6 +142,12 @@ class SimCell:
     def wrench(self) -> Sequence[float] | None:
         """The newest tared F/T sample (N, N·m)."""
         return self._newest_tared
+
+    def wrenches(self) -> tuple[Sequence[float], Sequence[float]] | None:
+        """The newest F/T sample, raw (the board's gauges converted) and tared (N, N·m)."""
+        if self._newest_raw is None or self._newest_tared is None:
+            return None
+        return self._newest_raw, self._newest_tared
 
     def ages_s(self, now_s: float) -> Mapping[str, float]:
         """Age of each device's newest value (the camera only with a vision pipeline)."""
@@ -202,7 +209,7 @@ class SimCell:
     def _ft_sample(self, now: float) -> None:
         raw = self.sensor.calibration.wrench(self.sensor.gauges().astype(np.float64))
         tared = (raw - self._bias).tolist()
-        self._newest_tared = tared
+        self._newest_raw, self._newest_tared = raw.tolist(), tared
         if self._stream is not None:
             self._stream.push_wrench(now, tared, usable=True)
         self._done("ft", now)

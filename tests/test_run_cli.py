@@ -14,7 +14,7 @@ import pytest
 from dlod.cli import DEMO_TASK, main
 from dlod.record.plot import contacts_label
 from dlod.record.reader import read_recording
-from dlod.record.schema import EVENTS, STATE, TRUTH, feature_topic
+from dlod.record.schema import EVENTS, POSE, STATE, TRUTH, WRENCH, feature_topic
 from tests.foxglove import validate_recording
 
 ROOT = Path(__file__).parents[1]
@@ -40,6 +40,10 @@ def test_a_task_runs_on_the_simulated_cell_and_everything_is_recorded(tmp_path, 
     assert len(recording.of(feature_topic("ft.M_abs"))) > 500  # every tick's sample
     assert recording.of(EVENTS)
     assert "dlod.detectors" in recording.metadata
+    first = recording.of(WRENCH)[0].data
+    assert first["raw"]["fz_n"] < -1.0  # the tool's and the hose's weight on the sensor
+    assert abs(first["tared"]["fz_n"]) < 0.5  # tared away at the start
+    assert all(m.data["actual"] is None for m in recording.of(POSE))  # no RIst in the sim
 
 
 def _task_with(tmp_path: Path, text: str) -> Path:

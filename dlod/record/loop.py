@@ -7,7 +7,8 @@
     runner = TaskRunner(loop, ..., on_step=ticks.step_ended)
 
 Per tick: every new sample of the watched features, the internals of their detectors, the
-events, the robot's commanded offset and the correction of the tick, the newest tared wrench,
+events, the robot's actual pose (RSI ``RIst``, where the robot sends it), its commanded offset
+and the correction of the tick, the newest wrench (raw and tared),
 a new camera frame when the cell offers frames (the simulated camera's images, JPEG-encoded
 in the recorder's child; the vision worker's JPEG as it sent it), and (simulated) the ground
 truth when it changes. A step's end, a recognised state and a fault go to ``/state`` and
@@ -49,7 +50,10 @@ from dlod.record.writer import Recorder
 
 TruthNow = Callable[[float], tuple[str, Sequence[str]]]
 """``truth(t_s) -> (state, contacts)`` of the simulation."""
-WrenchNow = Callable[[], Sequence[float] | None]
+WrenchNow = Callable[[], tuple[Sequence[float], Sequence[float]] | None]
+"""``wrench() -> (raw, tared)`` of the newest F/T sample (N, N·m, sensor frame), or None."""
+PoseNow = Callable[[], Sequence[float] | None]
+"""``actual() -> X Y Z (mm) A B C (deg)`` of the robot's newest actual TCP pose, or None."""
 FrameNow = Callable[[], tuple[float, NDArray[np.uint8] | bytes] | None]
 """``frame() -> (capture stamp, BGR image or JPEG)`` of the newest camera frame, or None."""
 
@@ -63,12 +67,14 @@ class TickRecorder:
         *,
         features: Sequence[str],
         wrench: WrenchNow | None = None,
+        actual: PoseNow | None = None,
         truth: TruthNow | None = None,
         frame: FrameNow | None = None,
     ) -> None:
         self.recorder = recorder
         self.features = tuple(features)
         self._wrench = wrench
+        self._actual = actual
         self._truth = truth
         self._frame = frame
         self._frame_t = -math.inf
@@ -85,10 +91,12 @@ class TickRecorder:
         offset = context.sampler.offset
         step = tuple(b - a for a, b in zip(self._previous_offset, offset, strict=True))
         self._previous_offset = offset
-        self.recorder.record(POSE, now, pose_message(None, offset, step))
-        wrench = self._wrench() if self._wrench is not None else None
-        if wrench is not None:
-            self.recorder.record(WRENCH, now, wrench_message(wrench, wrench))
+        actual = self._actual() if self._actual is not None else None
+        self.recorder.record(POSE, now, pose_message(actual, offset, step))
+        wrenches = self._wrench() if self._wrench is not None else None
+        if wrenches is not None:
+            raw, tared = wrenches
+            self.recorder.record(WRENCH, now, wrench_message(raw, tared))
         newest = self._frame() if self._frame is not None else None
         if newest is not None and newest[0] > self._frame_t:
             self._frame_t = newest[0]

@@ -74,6 +74,14 @@ class Session(Protocol):
         """The newest camera frame (capture stamp, BGR image or JPEG) to record, or None."""
         ...
 
+    def wrenches(self) -> tuple[Sequence[float], Sequence[float]] | None:
+        """The newest F/T sample, raw and tared (N, N·m), to record, or None."""
+        ...
+
+    def actual_pose_mm_deg(self) -> Sequence[float] | None:
+        """The robot's newest actual TCP pose (RSI ``RIst``) to record, or None."""
+        ...
+
 
 @dataclass
 class RunOptions:
@@ -112,6 +120,12 @@ class SimSession:
     def frame(self) -> tuple[float, NDArray[np.uint8]] | None:
         return self.sim.frame()
 
+    def wrenches(self) -> tuple[Sequence[float], Sequence[float]] | None:
+        return self.sim.wrenches()
+
+    def actual_pose_mm_deg(self) -> None:
+        """None: the simulated robot's packets carry no ``RIst``."""
+
     def truth(self, t_s: float) -> str:
         """The simulated contacts, ``E/groove.E1 & E/groove.E3``, or ``N``."""
         return self.sim.truth_at(t_s).text()
@@ -132,6 +146,16 @@ class DriverCell:
     def wrench(self) -> Sequence[float] | None:
         sample = self._ft.latest
         return None if sample is None else list(sample.tared.as_array())
+
+    def wrenches(self) -> tuple[Sequence[float], Sequence[float]] | None:
+        """The newest sample's raw and tared wrench."""
+        sample = self._ft.latest
+        return None if sample is None else (sample.raw.as_array(), sample.tared.as_array())
+
+    def actual_pose_mm_deg(self) -> Sequence[float] | None:
+        """The newest ``<Rob>``'s ``RIst``, if it carries one."""
+        state = self._endpoint.latest
+        return None if state is None else state.rist_mm_deg
 
     def ages_s(self, now_s: float) -> Mapping[str, float]:
         ages = {"robot": self._endpoint.age_s(), "ft": self._ft.age_s()}
@@ -172,12 +196,15 @@ async def driver_session(
 class _Drivers:
     def __init__(
         self,
-        cell: CellIO,
+        cell: DriverCell,
         clock: Clock,
         stream: FeatureStream,
         vision: Any | None,  # noqa: ANN401
     ) -> None:
-        self.cell, self.clock, self.stream, self._vision = cell, clock, stream, vision
+        self.cell: CellIO = cell
+        self.clock, self.stream, self._vision = clock, stream, vision
+        self.wrenches = cell.wrenches
+        self.actual_pose_mm_deg = cell.actual_pose_mm_deg
         self.devices: tuple[str, ...] = ("robot", "ft") + (("camera",) if vision else ())
 
     def truth(self, t_s: float) -> str | None:
@@ -379,7 +406,8 @@ async def _recording(
         ticks = TickRecorder(
             recorder,
             features=features,
-            wrench=session.cell.wrench,
+            wrench=session.wrenches,
+            actual=session.actual_pose_mm_deg,
             truth=session.truth_contacts if simulated else None,
             frame=session.frame,
         )

@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from dlod.record.reader import read_recording
-from dlod.record.schema import CAMERA, LOG, POSE, STATE
+from dlod.record.schema import CAMERA, LOG, POSE, STATE, WRENCH
 from tests.foxglove import validate_recording
 
 ROOT = Path(__file__).parents[2]
@@ -131,6 +131,15 @@ def test_the_example_task_succeeds_on_the_fake_cell_and_the_truth_confirms_it(tm
     (ended,) = recording.of(STATE)
     assert ended.data["contact_state"] == "E/F"
     assert ended.data["motion"] == "stopped"
+    poses = [m.data for m in recording.of(POSE)]
+    actual = [p["actual"]["z_mm"] for p in poses if p["actual"] is not None]
+    commanded = [p["commanded"]["z_mm"] for p in poses if p["actual"] is not None]
+    assert len(actual) > 0.9 * len(poses)  # the fake robot's RIst, every tick once it sends
+    moved_mm, told_mm = actual[-1] - actual[0], commanded[-1] - commanded[0]
+    assert told_mm > 1.0  # up against the ceiling
+    assert moved_mm == pytest.approx(told_mm, abs=0.5)  # the robot went where it was told
+    wrenches = [m.data for m in recording.of(WRENCH)]
+    assert wrenches[0]["raw"] != wrenches[0]["tared"]  # the board's offsets and the tool's weight
 
 
 # away from the face, detecting only from 20 mm: after the faults at 9 s (or SIGTERM at 4 s), so
