@@ -52,7 +52,7 @@ def threads_at_fifo(priority: int | None) -> Iterator[None]:
     before = os.sched_getscheduler(0), os.sched_getparam(0)
     refused = enter_fifo(priority)
     if refused is not None:
-        logger.warning("fake cell: %s; the devices run at the usual priority", refused)
+        logger.warning("fake cell: %s; its threads run at the usual priority", refused)
     try:
         yield
     finally:

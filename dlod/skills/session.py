@@ -202,10 +202,15 @@ class _Drivers:
         vision: Any | None,  # noqa: ANN401
     ) -> None:
         self.cell: CellIO = cell
+        self._drivers = cell
         self.clock, self.stream, self._vision = clock, stream, vision
-        self.wrenches = cell.wrenches
-        self.actual_pose_mm_deg = cell.actual_pose_mm_deg
         self.devices: tuple[str, ...] = ("robot", "ft") + (("camera",) if vision else ())
+
+    def wrenches(self) -> tuple[Sequence[float], Sequence[float]] | None:
+        return self._drivers.wrenches()
+
+    def actual_pose_mm_deg(self) -> Sequence[float] | None:
+        return self._drivers.actual_pose_mm_deg()
 
     def truth(self, t_s: float) -> str | None:
         return None
