@@ -16,9 +16,11 @@ SCHED_FIFO ``PRIO`` and its physics process at ``PHYS``. The order the tests use
 - the cell's threads below it (45). Every thread, not only the devices': they share the cell's
   GIL, and a thread at the usual priority that holds it can be kept off the cores by real-time
   threads while the others wait for it. The follower (the thread that records the physics'
-  changes of contacts and applies the faults) is in the physics' chain: when it falls behind,
-  the physics' events pipe fills and the physics waits for it; at the usual priority it once
-  logged the truth 20 s late.
+  changes of contacts and applies the faults) keeps the truth and the faults on time: at the
+  usual priority it once logged the truth 20 s late, and the physics, which then sent its
+  events itself, waited on the full pipe until 1.2 s behind (it now sends them from a thread).
+  Even at 60, before its events had that thread, the physics once fell 0.67 s behind in step
+  3 or 4 of the groove task; whether the pipe held it up was not found out.
 """
 
 from __future__ import annotations

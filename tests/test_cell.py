@@ -247,7 +247,7 @@ def test_a_cell_with_priorities_runs_its_threads_and_its_physics_at_fifo(driver,
     assert policies == {
         "robot": (fifo, low),
         "board": (fifo, low),
-        "follower": (fifo, low),  # the physics waits for it once its events pipe fills
+        "follower": (fifo, low),  # it keeps the truth and the faults on time
         "physics": (fifo, high),
         "camera": (fifo, low),  # it takes the GIL the others need
         "caller": (other, 0),  # back to the usual policy once the threads are started

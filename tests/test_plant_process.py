@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
 import signal
+import threading
 import time
 
 import numpy as np
 import pytest
 
-from fakes.plant.process import PhysicsError, PlantProcess
+from fakes.plant.process import PhysicsError, PlantProcess, _EventSender
 from fakes.scenarios.catalog import scenarios
 
 CYCLE_S = 0.012
@@ -63,3 +65,28 @@ def _events_until_the_end(physics: PlantProcess) -> None:
     """Read its events (changes of contacts made before it died come first) until it raises."""
     for _ in range(1000):
         physics.next_event(5.0)
+
+
+def test_the_physics_events_go_out_in_order_while_nobody_reads_them():
+    """A cell slow to read the events (a full pipe: about 64 kB) must not hold the physics up:
+    queueing 2 MB of them returns while nothing reads, and they arrive whole and in order."""
+    reader, writer = multiprocessing.Pipe(duplex=False)
+    sender = _EventSender(writer)
+    queued = threading.Event()
+    payload = "x" * 1000
+
+    def physics() -> None:
+        for k in range(2000):
+            sender.send(("truth", (k, payload)))
+        queued.set()
+
+    thread = threading.Thread(target=physics, daemon=True)  # a failure must not hang the run
+    thread.start()
+    thread.join(30.0)  # a liveness bound: a sender that blocks on the pipe never gets here
+    assert queued.is_set(), "the physics waited for the reader"
+    received = [reader.recv() for _ in range(2000)]
+    sender.close()
+    reader.close()
+    writer.close()
+    assert [k for _, (k, _) in received] == list(range(2000))
+    assert all(kind == "truth" and text == payload for kind, (_, text) in received)

@@ -14,7 +14,9 @@ loop). Here the physics has a process of its own. The cell's process talks to it
 - a pipe of events (ready with the start values, every change of contacts, an error; child
   to cell).
 
-Nothing here holds the GIL of the cell's process longer than a pipe write or an array copy.
+Nothing here holds the GIL of the cell's process longer than a pipe write or an array copy,
+and the child sends its events from a thread of its own, so a cell slow to read them never
+holds the physics up (:class:`_EventSender`).
 The child runs at the usual priority, or with ``fifo_priority`` at SCHED_FIFO
 (:mod:`fakes.priority`). At niceness -10 it took the CPU from the controller under test, whose
 F/T samples then went stale (``ft_max_age_s``); with the controller at SCHED_FIFO (``dlod run
@@ -28,6 +30,7 @@ import contextlib
 import logging
 import multiprocessing
 import os
+import queue
 import signal
 import threading
 import time
@@ -51,6 +54,7 @@ from fakes.scene import Points, SceneSnapshot
 logger = logging.getLogger(__name__)
 START_TIMEOUT_S = 60.0  # spawning, importing MuJoCo, building the model and letting it rest
 STOP_TIMEOUT_S = 5.0
+DRAIN_TIMEOUT_S = 0.5  # at the end, for the events still queued (the cell has stopped reading)
 DRIVE_DELAY_S = 0.004
 """How long after its start on the robot's clock a cycle's targets reach the drives: longer
 than a cycle's message takes to come here, so every cycle's line starts on time and the servos
@@ -253,20 +257,53 @@ def _child_main(
     """The child: rest the plant, say ready, then step (at SCHED_FIFO ``fifo_priority``, if
     given and granted: :meth:`PlantProcess.start` warns when it is not) until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C in a terminal is the cell's to handle
+    sender: _EventSender | None = None
     try:
         plant = start(scenario)
         if fifo_priority is not None:
             enter_fifo(fifo_priority)
         begun = PlantStart.of(plant)
-        stepper = _Stepper(Drives(plant, cycle_s), shared, events, begun.truth)
+        sender = _EventSender(events)
+        stepper = _Stepper(Drives(plant, cycle_s), shared, sender, begun.truth)
         stepper.publish()
-        events.send(("ready", begun))
+        sender.send(("ready", begun))
         stepper.run(cycles, scenes)
     except Exception:  # noqa: BLE001 - reported to the cell, which stops; the child ends
+        if sender is not None:
+            sender.close()  # one writer on the pipe at a time
         with contextlib.suppress(OSError):
             events.send(("error", traceback.format_exc(limit=5)))
         return
+    sender.close()
     os._exit(0)  # told to stop: nothing to flush, and tearing down MuJoCo's model takes 0.2 s
+
+
+class _EventSender:
+    """The child's events, sent from a thread of its own: a cell slow to read them (its pipe
+    holds about 64 kB) never holds the physics up. In a CI run the cell's reader was starved,
+    the pipe filled, and the physics, which sent them itself, waited until 1.2 s behind."""
+
+    def __init__(self, events: Connection) -> None:
+        self._events = events
+        self._queue: queue.SimpleQueue[tuple[str, Any] | None] = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name="physics events", daemon=True)
+        self._thread.start()
+
+    def send(self, message: tuple[str, Any]) -> None:
+        """Queue ``message``; it goes out after those queued before it."""
+        self._queue.put(message)
+
+    def close(self) -> None:
+        """Send what is queued, waiting at most ``DRAIN_TIMEOUT_S``, then stop."""
+        self._queue.put(None)
+        self._thread.join(DRAIN_TIMEOUT_S)
+
+    def _run(self) -> None:
+        while (message := self._queue.get()) is not None:
+            try:
+                self._events.send(message)
+            except OSError:  # the cell has closed its end
+                return
 
 
 class _Stepper:
@@ -277,7 +314,7 @@ class _Stepper:
         self,
         drives: Drives,
         shared: SynchronizedArray[float],
-        events: Connection,
+        events: _EventSender,
         truth: GroundTruth,
     ) -> None:
         self._drives = drives
