@@ -11,7 +11,7 @@ SCHED_FIFO ``PRIO`` and its physics process at ``PHYS``. The order the tests use
 
 - the physics above everything (60): a physics that waits corrupts what the sensor sees, and
   below the cell's threads and the controller it fell up to 1.3 s behind, above them at most
-  0.24 s in 6 runs (0.07 s in 5);
+  0.24 s in 10 of 11 runs;
 - the controller, the part under test (``dlod run --realtime``: 50);
 - the cell's threads below it (45). Every thread, not only the devices': they share the cell's
   GIL, and a thread at the usual priority that holds it can be kept off the cores by real-time

@@ -10,7 +10,7 @@ clock (the cell warns ``physics ... behind the wall clock``) the sensor sees a w
 down and catches up, a bend of that size; with the physics above everything else
 (``fakes/priority.py``) it keeps pace on a 2-core machine. What is left are the task's margins
 against the real protocols' noise: a bend about a second before F2 (``L(0,1,1,-1)``, dm_ratio
--0.03 to -0.04, against a Δm_ratio_min of 0.02) stopped step 7 in 2 of 12 runs, and the slide
+-0.03 to -0.04, against a Δm_ratio_min of 0.02) stopped step 7 in 4 of 17 runs, and the slide
 off E1 can end after the 3 mm step 5 skips (README, hardware in the loop).
 """
 
