@@ -41,6 +41,7 @@ from dlod.record.loop import TickRecorder
 from dlod.record.messages import detectors_metadata
 from dlod.record.schema import DETECTORS_METADATA, LogLevel
 from dlod.record.writer import Recorder
+from dlod.service.realtime import DEFAULT_RT_PRIORITY, enter_realtime
 from dlod.signals import EXIT_INTERRUPTED, on_signals
 from dlod.skills.check import check_file
 from dlod.skills.progress import Progress
@@ -296,8 +297,6 @@ async def run(options: RunOptions, out: TextIO | None = None) -> int:
 
 def _enter_realtime(out: TextIO) -> None:
     """As the daemon does with ``[service] realtime``: refused, say so and run on."""
-    from dlod.service.realtime import DEFAULT_RT_PRIORITY, enter_realtime
-
     for problem in enter_realtime(DEFAULT_RT_PRIORITY):
         out.write(f"warning: realtime: {problem}; running without it\n")
 

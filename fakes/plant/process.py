@@ -269,10 +269,13 @@ def _child_main(
         sender.send(("ready", begun))
         stepper.run(cycles, scenes)
     except Exception:  # noqa: BLE001 - reported to the cell, which stops; the child ends
-        if sender is not None:
-            sender.close()  # one writer on the pipe at a time
-        with contextlib.suppress(OSError):
-            events.send(("error", traceback.format_exc(limit=5)))
+        error = ("error", traceback.format_exc(limit=5))
+        if sender is None:
+            with contextlib.suppress(OSError):
+                events.send(error)
+        else:  # after the events queued before it, and the pipe keeps one writer
+            sender.send(error)
+            sender.close()
         return
     sender.close()
     os._exit(0)  # told to stop: nothing to flush, and tearing down MuJoCo's model takes 0.2 s
