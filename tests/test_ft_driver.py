@@ -406,7 +406,13 @@ async def test_a_reset_board_loses_its_stream_and_the_driver_restarts_it(served,
 
 @pytest.mark.parametrize(
     "filter_",
-    [FilterConfig(kind="moving_average", window_samples=16), FilterConfig(kind="low_pass")],
+    # the low pass weighs each sample by the time since the last one: at its default 20 Hz it
+    # halves the noise only while the polls keep about 250 Hz (CI once had 0.51 of it, busy);
+    # at 5 Hz it halves it down to about 60 Hz
+    [
+        FilterConfig(kind="moving_average", window_samples=16),
+        FilterConfig(kind="low_pass", cutoff_hz=5.0),
+    ],
 )
 async def test_filters_reduce_noise(served, channel, filter_):
     async with FtDriver(virtual(channel, filter=filter_)) as ft:
